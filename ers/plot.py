@@ -1,0 +1,145 @@
+"""Heatmap pictures of ERS grids, like the paper's Fig. 1 and Fig. 4.
+
+Works on label documents (the JSON of ``ers label``) and on anything with the same
+``x``, ``y``, ``ers`` and ``scene`` keys (estimates too). Uses matplotlib's Agg backend, so
+it needs no display.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ers.errors import SceneError
+from ers.scene import Scene
+
+
+def load_label(path: Path) -> dict[str, Any]:
+    """Read a label (or estimate) JSON file, checking the keys the plot needs."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise SceneError(f"{path}: no such file") from None
+    except (OSError, json.JSONDecodeError) as exc:
+        raise SceneError(f"{path}: not readable JSON ({exc})") from None
+    _check_label(data, str(path))
+    return dict(data)
+
+
+def _check_label(data: Any, where: str) -> None:
+    if not isinstance(data, dict):
+        raise SceneError(f"{where}: expected a JSON object with x, y, ers and scene")
+    for key in ("x", "y", "ers", "scene"):
+        if key not in data:
+            raise SceneError(f"{where}: missing field {key!r}")
+    ers = np.asarray(data["ers"], dtype=np.float64)
+    if ers.ndim != 2 or ers.shape != (len(data["y"]), len(data["x"])):
+        raise SceneError(f"{where}: field 'ers' must be len(y) rows of len(x) values")
+    if not np.all(np.isfinite(ers)):
+        raise SceneError(f"{where}: field 'ers' holds non-finite values")
+
+
+def draw_scene(ax: Any, scene: Scene) -> None:
+    """Target, obstacle footprints and table outline in plan view."""
+    from matplotlib.patches import Circle, Polygon
+
+    if scene.table is not None:
+        from ers.geometry import rect_corners
+
+        t = scene.table
+        corners = rect_corners(np.asarray(t.center), np.asarray(t.size), t.yaw)
+        ax.add_patch(
+            Polygon(
+                corners, closed=True, fill=False, hatch="//", edgecolor="0.3", lw=1.0, label="table"
+            )
+        )
+    for n, ob in enumerate(scene.obstacles):
+        ax.add_patch(
+            Polygon(
+                ob.footprint(),
+                closed=True,
+                facecolor="0.55",
+                edgecolor="black",
+                lw=1.0,
+                alpha=0.9,
+                label="obstacles" if n == 0 else None,
+            )
+        )
+    ax.add_patch(
+        Circle(
+            (0.0, 0.0),
+            scene.target.radius,
+            facecolor="white",
+            edgecolor="black",
+            lw=1.5,
+            label="target",
+        )
+    )
+
+
+def render(data: dict[str, Any], *, title: str | None = None, value_key: str = "ers") -> bytes:
+    """PNG bytes of the heatmap of ``data[value_key]`` with the scene drawn on top."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    _check_label(data, "label")
+    scene = Scene.model_validate(data["scene"])
+    x = np.asarray(data["x"], dtype=np.float64)
+    y = np.asarray(data["y"], dtype=np.float64)
+    val = np.asarray(data[value_key], dtype=np.float64)
+    dx = (x[1] - x[0]) if len(x) > 1 else scene.grid.x_max - scene.grid.x_min
+    dy = (y[1] - y[0]) if len(y) > 1 else scene.grid.y_max - scene.grid.y_min
+    extent = (x[0] - dx / 2, x[-1] + dx / 2, y[0] - dy / 2, y[-1] + dy / 2)
+    fig, ax = plt.subplots(figsize=(6.4, 5.4), dpi=100)
+    try:
+        im = ax.imshow(
+            val,
+            origin="lower",
+            extent=extent,
+            cmap="jet",
+            vmin=0.0,
+            vmax=1.0,
+            interpolation="nearest",
+        )
+        draw_scene(ax, scene)
+        if float(val.max()) > 0.0:
+            iy, ix = np.unravel_index(int(np.argmax(val)), val.shape)
+            best = data.get("best")
+            bx, by = (best["x"], best["y"]) if isinstance(best, dict) else (x[ix], y[iy])
+            ax.plot(
+                [bx],
+                [by],
+                marker="*",
+                markersize=16,
+                color="white",
+                markeredgecolor="black",
+                linestyle="none",
+                label="recommended base",
+            )
+        ax.set_xlim(extent[0], extent[1])
+        ax.set_ylim(extent[2], extent[3])
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        ax.set_title(title or "Ease of Reach Score")
+        fig.colorbar(im, ax=ax, label="ERS")
+        ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", bbox_inches="tight")
+        return buf.getvalue()
+    finally:
+        plt.close(fig)
+
+
+def plot_label(data: dict[str, Any], out: Path, *, title: str | None = None) -> None:
+    """Write the heatmap PNG of a label document to ``out``."""
+    png = render(data, title=title)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_bytes(png)

@@ -1,0 +1,228 @@
+"""PyBullet collision world for one process: the arm, the support plane, target, obstacles.
+
+One ``CollisionWorld`` per process, created lazily by :func:`get_world` (never at import
+time, never before a fork). The arm's base frame ``j2n6s300_link_base`` is placed at the
+cell being labelled, with yaw 0; the start configuration is turned towards the target by
+joint 1 instead (joint 1 is continuous, so base yaw does not matter).
+
+What counts as a collision (DESIGN section 2):
+- any arm link (except the base link, whose placement is checked geometrically) touching
+  the support plane z = 0, an obstacle, or the target;
+- except the hand (link 6 and the fingers) touching the target, which the grasp needs;
+- two arm links touching, except adjacent links and the pairs in
+  ``arm.ALWAYS_DISABLED_PAIRS``.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import numpy.typing as npt
+import pybullet as p
+
+from ers import arm
+from ers.scene import Scene
+
+FloatArray = npt.NDArray[np.float64]
+
+#: Contact distance below which two shapes count as colliding (m). Negative distances are
+#: penetrations; 0 is touching. A tiny positive margin makes grazing contacts count.
+COLLISION_MARGIN_M = 0.0
+
+_PLANE_HALF_EXTENT_M = 50.0
+_PLANE_HALF_THICKNESS_M = 0.5
+
+
+class CollisionWorld:
+    """A PyBullet DIRECT client holding one scene; answers ``is_valid(q)`` for the arm."""
+
+    def __init__(self) -> None:
+        self.client = p.connect(p.DIRECT)
+        self._pid = os.getpid()
+        flags = p.URDF_USE_SELF_COLLISION | p.URDF_USE_SELF_COLLISION_EXCLUDE_PARENT
+        self.arm_id = p.loadURDF(
+            str(arm.urdf_path()), useFixedBase=True, flags=flags, physicsClientId=self.client
+        )
+        self.link_index: dict[str, int] = {
+            p.getBodyInfo(self.arm_id, physicsClientId=self.client)[0].decode(): -1
+        }
+        for j in range(p.getNumJoints(self.arm_id, physicsClientId=self.client)):
+            info = p.getJointInfo(self.arm_id, j, physicsClientId=self.client)
+            self.link_index[info[12].decode()] = j
+        self.joint_indices = list(range(6))
+        dyn = p.getDynamicsInfo(self.arm_id, -1, physicsClientId=self.client)
+        self._base_inertial_offset = tuple(float(v) for v in dyn[3])
+        self.hand_links = frozenset(self.link_index[n] for n in arm.HAND_LINK_NAMES)
+        for a, b in (tuple(pair) for pair in arm.ALWAYS_DISABLED_PAIRS):
+            p.setCollisionFilterPair(
+                self.arm_id,
+                self.arm_id,
+                self.link_index[a],
+                self.link_index[b],
+                0,
+                physicsClientId=self.client,
+            )
+        self._disabled_self = {
+            frozenset(self.link_index[name] for name in pair) for pair in arm.ALWAYS_DISABLED_PAIRS
+        }
+        plane_shape = p.createCollisionShape(
+            p.GEOM_BOX,
+            halfExtents=[_PLANE_HALF_EXTENT_M, _PLANE_HALF_EXTENT_M, _PLANE_HALF_THICKNESS_M],
+            physicsClientId=self.client,
+        )
+        self.plane_id = p.createMultiBody(
+            0,
+            plane_shape,
+            basePosition=[0, 0, -_PLANE_HALF_THICKNESS_M],
+            physicsClientId=self.client,
+        )
+        self.target_id = -1
+        self.obstacle_ids: list[int] = []
+        self._scene_key: str | None = None
+        self._base_key: tuple[float, float, float] | None = None
+        # The base link sits on its mounting plane: never count its contacts.
+        p.setCollisionFilterPair(self.arm_id, self.plane_id, -1, -1, 0, physicsClientId=self.client)
+
+    # ------------------------------------------------------------------ scene set-up
+    def set_scene(self, scene: Scene, *, with_obstacles: bool = True) -> None:
+        """Load the target (and obstacles unless ``with_obstacles`` is false)."""
+        key = scene.digest() + ("+obs" if with_obstacles else "-obs")
+        if key == self._scene_key:
+            return
+        for body in [self.target_id, *self.obstacle_ids]:
+            if body >= 0:
+                p.removeBody(body, physicsClientId=self.client)
+        self.obstacle_ids = []
+        t = scene.target
+        tshape = p.createCollisionShape(
+            p.GEOM_CYLINDER, radius=t.radius, height=t.height, physicsClientId=self.client
+        )
+        self.target_id = p.createMultiBody(
+            0, tshape, basePosition=[0, 0, t.height / 2], physicsClientId=self.client
+        )
+        p.setCollisionFilterPair(
+            self.arm_id, self.target_id, -1, -1, 0, physicsClientId=self.client
+        )
+        if with_obstacles:
+            for ob in scene.obstacles:
+                shape = p.createCollisionShape(
+                    p.GEOM_BOX,
+                    halfExtents=[s / 2 for s in ob.size],
+                    physicsClientId=self.client,
+                )
+                body = p.createMultiBody(
+                    0,
+                    shape,
+                    basePosition=list(ob.center),
+                    baseOrientation=list(ob.quat_xyzw()),
+                    physicsClientId=self.client,
+                )
+                p.setCollisionFilterPair(self.arm_id, body, -1, -1, 0, physicsClientId=self.client)
+                self.obstacle_ids.append(body)
+        self._scene_key = key
+        self._base_key = None
+
+    def set_base(self, x: float, y: float, z: float) -> None:
+        """Put the arm's mounting frame at (x, y, z) with yaw 0 (m)."""
+        key = (x, y, z)
+        if key != self._base_key:
+            # PyBullet places a base by its inertial frame, not its link frame.
+            ox, oy, oz = self._base_inertial_offset
+            p.resetBasePositionAndOrientation(
+                self.arm_id, [x + ox, y + oy, z + oz], [0, 0, 0, 1], physicsClientId=self.client
+            )
+            self._base_key = key
+
+    # ------------------------------------------------------------------ queries
+    def set_configuration(self, q: FloatArray | list[float]) -> None:
+        for j in range(6):
+            p.resetJointState(self.arm_id, j, float(q[j]), physicsClientId=self.client)
+
+    def is_valid(self, q: FloatArray | list[float]) -> bool:
+        """True when configuration ``q`` (rad) touches nothing it must not touch."""
+        cid = self.client
+        for j in range(6):
+            p.resetJointState(self.arm_id, j, q[j], physicsClientId=cid)
+        p.performCollisionDetection(physicsClientId=cid)
+        contacts = p.getContactPoints(bodyA=self.arm_id, physicsClientId=cid)
+        if not contacts:
+            return True
+        return self._all_allowed(contacts)
+
+    def _all_allowed(self, contacts: tuple[tuple[object, ...], ...]) -> bool:
+        for c in contacts:
+            dist = c[8]
+            if dist > COLLISION_MARGIN_M:  # type: ignore[operator]
+                continue
+            body_b, link_a, link_b = c[2], c[3], c[4]
+            if body_b == self.target_id and link_a in self.hand_links:
+                continue
+            if body_b == self.arm_id:
+                pair = frozenset((link_a, link_b))
+                if pair in self._disabled_self:
+                    continue
+            return False
+        return True
+
+    def is_valid_independent(self, q: FloatArray | list[float]) -> bool:
+        """The same predicate computed another way (pairwise ``getClosestPoints``).
+
+        Used to re-check counted paths and in tests, so that an error in the fast
+        contact-list filter would show up as a disagreement.
+        """
+        cid = self.client
+        self.set_configuration(q)
+        others = [self.plane_id, self.target_id, *self.obstacle_ids]
+        n_links = p.getNumJoints(self.arm_id, physicsClientId=cid)
+        for link in range(n_links):
+            for body in others:
+                if body == self.target_id and link in self.hand_links:
+                    continue
+                pts = p.getClosestPoints(
+                    self.arm_id, body, COLLISION_MARGIN_M, linkIndexA=link, physicsClientId=cid
+                )
+                if any(pt[8] <= COLLISION_MARGIN_M for pt in pts):
+                    return False
+        for ia, ib in self.self_collision_pairs():
+            pts = p.getClosestPoints(
+                self.arm_id,
+                self.arm_id,
+                COLLISION_MARGIN_M,
+                linkIndexA=ia,
+                linkIndexB=ib,
+                physicsClientId=cid,
+            )
+            if any(pt[8] <= COLLISION_MARGIN_M for pt in pts):
+                return False
+        return True
+
+    def self_collision_pairs(self) -> list[tuple[int, int]]:
+        """Link index pairs whose contact counts: not parent/child, not always disabled."""
+        cid = self.client
+        n = p.getNumJoints(self.arm_id, physicsClientId=cid)
+        parent = {j: p.getJointInfo(self.arm_id, j, physicsClientId=cid)[16] for j in range(n)}
+        pairs = []
+        for a in range(-1, n):
+            for b in range(a + 1, n):
+                if parent.get(b) == a or parent.get(a) == b:
+                    continue
+                if frozenset((a, b)) in self._disabled_self:
+                    continue
+                pairs.append((a, b))
+        return pairs
+
+    def close(self) -> None:
+        if p.isConnected(self.client):
+            p.disconnect(self.client)
+
+
+_WORLD: CollisionWorld | None = None
+
+
+def get_world() -> CollisionWorld:
+    """This process's collision world, created on first use (and again after a fork)."""
+    global _WORLD
+    if _WORLD is None or _WORLD._pid != os.getpid():
+        _WORLD = CollisionWorld()
+    return _WORLD
