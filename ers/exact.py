@@ -46,7 +46,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ers import arm
-from ers.directions import APPROACH_DIRECTIONS, N_DIRECTIONS
+from ers.directions import APPROACH_DIRECTIONS, FULL_MASK, N_DIRECTIONS
 from ers.errors import PlanningError, SceneError
 from ers.scene import Grid, Scene, Target
 
@@ -407,24 +407,25 @@ class _CellPlanner:
             return False
         return all(self.segment_valid(a, b, step) for a, b in zip(path[:-1], path[1:], strict=True))
 
-    def plan(self, start: FloatArray, goals: FloatArray, seed: int) -> bool:
-        """True when a collision-free path from start to one of ``goals`` was found."""
+    def plan_path(self, start: FloatArray, goals: FloatArray, seed: int) -> list[FloatArray] | None:
+        """A collision-free path from start to one of ``goals``, re-validated at the dense
+        step, or None. Tries the straight segment to each goal before RRT-Connect."""
         cfg = self.config
         for g in goals:
             if self.segment_valid(start, g, cfg.motion_step_rad) and self.path_valid_dense(
                 [start, g]
             ):
                 self.stats.direct_successes += 1
-                return True
+                return [start, g]
         self.stats.rrt_problems += 1
         path = _rrt_connect(self._check, start, goals, cfg, seed)
         if path is None:
-            return False
+            return None
         if self.path_valid_dense(path):
             self.stats.rrt_successes += 1
-            return True
+            return path
         self.stats.rrt_dense_rejects += 1
-        return False
+        return None
 
 
 @lru_cache(maxsize=1)
@@ -531,7 +532,6 @@ def label_cells(
     world = get_world()
     world.set_scene(scene)
     pts = scene.grid.points()
-    nx = pts.shape[1]
     stats = PlanStats()
     planner = _CellPlanner(world.is_valid, config, stats)
     out = CellLabels(cells=[], cdgt=[], mask=[], stats=stats)
@@ -542,31 +542,74 @@ def label_cells(
     masked = table_masked(scene, np.asarray([pts[i, j] for i, j in cell_list]).reshape(-1, 2))
     for n, (iy, ix) in enumerate(cell_list):
         stats.cells += 1
+        allowed = FULL_MASK if bound_mask is None else int(bound_mask[iy, ix])
         m = 0
-        allowed = (1 << N_DIRECTIONS) - 1 if bound_mask is None else int(bound_mask[iy, ix])
-        cell_goals = goals[iy, ix]
-        has_goal = ~np.isnan(cell_goals[:, 0, 0])
-        if not (infeasible[n] or masked[n]) and allowed and has_goal.any():
-            x, y = float(pts[iy, ix, 0]), float(pts[iy, ix, 1])
-            world.set_base(x, y, scene.base_z)
-            start = start_configuration((x, y))
-            if planner._check(start):
-                stats.cells_planned += 1
-                for k in range(N_DIRECTIONS):
-                    if not (allowed >> k & 1) or not has_goal[k]:
-                        continue
-                    cand = cell_goals[k][~np.isnan(cell_goals[k, :, 0])]
-                    stats.goal_checks += len(cand)
-                    ok_goals = [g for g in cand if planner._check(g)]
-                    if not ok_goals:
-                        continue
-                    seed = problem_seed(config, iy * nx + ix, k)
-                    if planner.plan(start, np.asarray(ok_goals), seed):
-                        m |= 1 << k
+        if not (infeasible[n] or masked[n]) and allowed:
+            paths = _plan_cell(world, planner, scene, goals, iy, ix, allowed, config)
+            m = sum(1 << k for k in paths)
         out.cells.append((iy, ix))
         out.mask.append(m)
         out.cdgt.append(m.bit_count())
     return out
+
+
+def _plan_cell(
+    world: Any,
+    planner: _CellPlanner,
+    scene: Scene,
+    goals: FloatArray,
+    iy: int,
+    ix: int,
+    allowed: int,
+    config: PlannerConfig,
+) -> dict[int, list[FloatArray]]:
+    """The counted path of every working direction of one cell (direction -> path)."""
+    pts = scene.grid.points()
+    cell_goals = goals[iy, ix]
+    has_goal = ~np.isnan(cell_goals[:, 0, 0])
+    found: dict[int, list[FloatArray]] = {}
+    if not has_goal.any():
+        return found
+    x, y = float(pts[iy, ix, 0]), float(pts[iy, ix, 1])
+    world.set_base(x, y, scene.base_z)
+    start = start_configuration((x, y))
+    if not planner._check(start):
+        return found
+    planner.stats.cells_planned += 1
+    for k in range(N_DIRECTIONS):
+        if not (allowed >> k & 1) or not has_goal[k]:
+            continue
+        cand = cell_goals[k][~np.isnan(cell_goals[k, :, 0])]
+        planner.stats.goal_checks += len(cand)
+        ok_goals = [g for g in cand if planner._check(g)]
+        if not ok_goals:
+            continue
+        seed = problem_seed(config, iy * scene.grid.nx + ix, k)
+        path = planner.plan_path(start, np.asarray(ok_goals), seed)
+        if path is not None:
+            found[k] = path
+    return found
+
+
+def cell_paths(
+    scene: Scene, iy: int, ix: int, *, config: PlannerConfig | None = None
+) -> dict[int, list[FloatArray]]:
+    """Counted paths of one cell, all 17 directions tried (for inspection and tests).
+
+    Each path is a list of joint configurations (rad) from the start configuration to a
+    goal; the arm base is at the cell, yaw 0. Infeasible and table cells give {}.
+    """
+    from ers.world import get_world
+
+    config = config or PlannerConfig()
+    goals = _load_goals(str(goals_path(scene.target, scene.base_z, scene.grid, config)))
+    pt = scene.grid.points()[iy, ix][None, :]
+    if base_infeasible(scene, pt)[0] or table_masked(scene, pt)[0]:
+        return {}
+    world = get_world()
+    world.set_scene(scene)
+    planner = _CellPlanner(world.is_valid, config, PlanStats())
+    return _plan_cell(world, planner, scene, goals, iy, ix, FULL_MASK, config)
 
 
 # --------------------------------------------------------------------------- processes
