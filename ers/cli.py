@@ -180,6 +180,39 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_dataset_generate(args: argparse.Namespace) -> int:
+    from ers.dataset import generate
+
+    bar: Any = None
+    if not args.quiet:
+        from tqdm import tqdm
+
+        bar = tqdm(total=args.scenes, desc="dataset", unit="scene")
+
+    def on_scene(done: int, total: int, seconds: float) -> None:
+        if bar is not None:
+            bar.n = done
+            bar.refresh()
+
+    try:
+        report = generate(
+            args.scenes,
+            args.seed,
+            Path(args.out),
+            processes=args.processes,
+            config=_planner_config(argparse.Namespace(max_iterations=None, seed=None)),
+            on_scene=on_scene,
+        )
+    finally:
+        if bar is not None:
+            bar.close()
+    print(
+        f"{args.out}: {report.written} scenes labelled, {report.skipped} already there, "
+        f"{report.seconds:.0f} s"
+    )
+    return 0
+
+
 def _add_label_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--nx", type=_positive_int(1, 200), help="grid cells along x (default 20)")
     p.add_argument("--ny", type=_positive_int(1, 200), help="grid cells along y (default 20)")
@@ -224,6 +257,18 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("--out", required=True, help="PNG file to write")
     plot.add_argument("--title", default=None)
     plot.set_defaults(func=cmd_plot)
+
+    dataset = sub.add_parser("dataset", help="datasets of exactly labelled random scenes")
+    dataset_sub = dataset.add_subparsers(dest="dataset_command", required=True)
+    gen = dataset_sub.add_parser(
+        "generate", help="label random scenes into a folder (resumable, parallel)"
+    )
+    gen.add_argument("--scenes", type=_positive_int(1, 999_999), required=True)
+    gen.add_argument("--seed", type=_positive_int(0, 2146), required=True, help="base seed")
+    gen.add_argument("--out", required=True, help="dataset folder")
+    gen.add_argument("--processes", type=_positive_int(1, 256), default=None)
+    gen.add_argument("--quiet", action="store_true", help="no progress bar")
+    gen.set_defaults(func=cmd_dataset_generate)
 
     demo = sub.add_parser("demo", help="label the example scene and draw its heatmap")
     demo.add_argument("--out-dir", default="out", help="folder for scene, label and picture")

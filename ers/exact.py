@@ -387,11 +387,19 @@ class _CellPlanner:
     """Plans the 17 directions of one cell in the process's collision world."""
 
     def __init__(
-        self, valid: Callable[[FloatArray], bool], config: PlannerConfig, stats: PlanStats
+        self,
+        valid: Callable[[FloatArray], bool],
+        config: PlannerConfig,
+        stats: PlanStats,
+        *,
+        direct_first: bool = True,
     ):
         self.valid = valid
         self.config = config
         self.stats = stats
+        #: try the straight segment to each goal before planning (False: the naive
+        #: labeller of bench/label.py, which plans every problem)
+        self.direct_first = direct_first
 
     def _check(self, q: FloatArray) -> bool:
         self.stats.validity_checks += 1
@@ -411,7 +419,7 @@ class _CellPlanner:
         """A collision-free path from start to one of ``goals``, re-validated at the dense
         step, or None. Tries the straight segment to each goal before RRT-Connect."""
         cfg = self.config
-        for g in goals:
+        for g in goals if self.direct_first else ():
             if self.segment_valid(start, g, cfg.motion_step_rad) and self.path_valid_dense(
                 [start, g]
             ):
@@ -524,6 +532,7 @@ def label_cells(
     config: PlannerConfig,
     goals: FloatArray,
     bound_mask: IntArray | None,
+    direct_first: bool = True,
 ) -> CellLabels:
     """Label cells of ``scene.grid`` in this process. ``bound_mask`` (ny, nx) limits the
     directions tried per cell (the empty scene's mask), or None to try all 17."""
@@ -533,7 +542,7 @@ def label_cells(
     world.set_scene(scene)
     pts = scene.grid.points()
     stats = PlanStats()
-    planner = _CellPlanner(world.is_valid, config, stats)
+    planner = _CellPlanner(world.is_valid, config, stats, direct_first=direct_first)
     out = CellLabels(cells=[], cdgt=[], mask=[], stats=stats)
     cell_list = list(cells)
     infeasible = base_infeasible(

@@ -193,8 +193,14 @@ def test_rrt_connect_reproduces_with_the_same_seed() -> None:
 
 @pytest.mark.parametrize(
     "field,value",
-    [("max_iterations", 0), ("motion_step_rad", 0.0), ("rolls", 0), ("seed", -1),
-     ("dense_step_rad", 0.2), ("range_rad", float("nan"))],
+    [
+        ("max_iterations", 0),
+        ("motion_step_rad", 0.0),
+        ("rolls", 0),
+        ("seed", -1),
+        ("dense_step_rad", 0.2),
+        ("range_rad", float("nan")),
+    ],
 )
 def test_planner_config_rejects_bad_values(field: str, value: object) -> None:
     with pytest.raises(PlanningError, match=field):

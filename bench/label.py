@@ -1,0 +1,128 @@
+"""Benchmark of the exact labeller (run by hand; prints figures, asserts nothing).
+
+    .venv/bin/python bench/label.py [--scenes-per-count 3] [--processes 2] [--skip-naive]
+
+1. One-time cost: capability cache (IK) and empty-scene label of the default grid, in a
+   fresh cache directory.
+2. Median / min / max seconds per default 20 x 20 scene, random scenes with 1, 5 and 9
+   obstacles, all processes; planning problems decided per second.
+3. In the same run, the naive labeller on one scene: IK computed afresh, no empty-scene
+   pruning, no straight-segment shortcut (every (cell, direction) with a collision-free
+   goal goes to RRT-Connect), same processes; and the ratio of the two.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
+from typing import Any
+
+
+def _naive_chunk(args: tuple[str, str, list[tuple[int, int]]]) -> tuple[int, int, int]:
+    import numpy as np
+
+    from ers.exact import PlannerConfig, _load_goals, label_cells
+    from ers.scene import Scene
+
+    scene_json, goals_file, cells = args
+    res = label_cells(
+        Scene.model_validate_json(scene_json),
+        cells,
+        config=PlannerConfig(),
+        goals=_load_goals(goals_file),
+        bound_mask=None,
+        direct_first=False,
+    )
+    return int(np.sum(res.cdgt)), res.stats.rrt_problems, res.stats.cells
+
+
+def naive_label(scene: Any, processes: int) -> tuple[float, int, int]:
+    import numpy as np
+
+    from ers.exact import PlannerConfig, compute_goals
+
+    t0 = time.perf_counter()
+    goals = compute_goals(scene.target, scene.base_z, scene.grid, PlannerConfig())
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "goals.npy")
+        np.save(path, goals)
+        cells = [(iy, ix) for iy in range(scene.grid.ny) for ix in range(scene.grid.nx)]
+        tasks = [(scene.model_dump_json(), path, cells[i : i + 4]) for i in range(0, len(cells), 4)]
+        with ProcessPoolExecutor(processes, mp_context=get_context("spawn")) as pool:
+            out = list(pool.map(_naive_chunk, tasks))
+    total = sum(o[0] for o in out)
+    problems = sum(o[1] for o in out)
+    return time.perf_counter() - t0, total, problems
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--scenes-per-count", type=int, default=3)
+    ap.add_argument("--processes", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--skip-naive", action="store_true")
+    args = ap.parse_args()
+
+    cache = tempfile.mkdtemp(prefix="ers-bench-cache-")
+    os.environ["ERS_CACHE_DIR"] = cache
+    from ers.exact import ExactLabeller
+    from ers.generate import random_scene
+    from ers.scene import Scene
+
+    print(f"processes={args.processes}, fresh cache {cache}")
+    with ExactLabeller(processes=args.processes) as lab:
+        t0 = time.perf_counter()
+        norm = lab.normaliser(Scene().target, 0.0)
+        one_time = time.perf_counter() - t0
+        print(
+            f"one-time capability cache + empty-scene label (default grid): {one_time:.1f} s, "
+            f"normaliser {norm}"
+        )
+        times: list[float] = []
+        problems = 0
+        per_count: dict[int, list[float]] = {}
+        for n in (1, 5, 9):
+            for k in range(args.scenes_per_count):
+                scene = random_scene(n, 500 + 10 * n + k)
+                t = time.perf_counter()
+                res = lab.label(scene)
+                dt = time.perf_counter() - t
+                st = res.provenance["stats"]
+                decided = st["direct_successes"] + st["rrt_problems"]
+                problems += decided
+                times.append(dt)
+                per_count.setdefault(n, []).append(dt)
+                print(
+                    f"  {n} obstacles, seed {500 + 10 * n + k}: {dt:6.2f} s, "
+                    f"{decided} planning problems ({st['direct_successes']} straight, "
+                    f"{st['rrt_problems']} RRT-Connect, {st['rrt_successes']} solved), "
+                    f"{st['validity_checks']} collision checks, max CDGT "
+                    f"{max(max(r) for r in res.cdgt)}"
+                )
+        med = statistics.median(times)
+        print(
+            f"per scene: median {med:.2f} s, min {min(times):.2f} s, max {max(times):.2f} s "
+            f"over {len(times)} scenes"
+        )
+        for n, ts in per_count.items():
+            print(f"  {n} obstacles: median {statistics.median(ts):.2f} s")
+        print(f"planning problems decided per second: {problems / sum(times):.1f}")
+    if not args.skip_naive:
+        scene = random_scene(5, 550)
+        dt, total, rrt = naive_label(scene, args.processes)
+        fast = per_count[5][0]
+        print(
+            f"naive labeller, 5 obstacles seed 550: {dt:.1f} s ({rrt} RRT-Connect problems, "
+            f"sum CDGT {total}); ours on the same scene {fast:.2f} s: "
+            f"{dt / fast:.1f}x faster"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,181 @@
+"""Datasets of exactly labelled random scenes (one JSON document per scene).
+
+A dataset is a folder of ``scene-NNNN.json`` files, each the output of ``ers label``
+(scene, x, y, ers, cdgt, mask, normaliser, provenance) plus ``index``, ``obstacle_count``
+and ``scene_seed``. Scene ``i`` of a dataset made with base seed ``S`` has
+``1 + i % 9`` obstacles (counts spread evenly over 1..9) and scene seed
+``S * 1_000_000 + i``, so datasets with different base seeds never share a scene.
+
+Generation is resumable: finished files are never rewritten, each file is written
+atomically, and a killed run continues where it stopped.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import re
+import tempfile
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ers.errors import SceneError
+from ers.exact import LABELLER_VERSION, ExactLabeller, LabelResult, PlannerConfig
+from ers.generate import random_scene
+from ers.scene import Grid
+
+#: Obstacle counts of the paper's scenes (DESIGN section 2).
+MIN_OBSTACLES = 1
+MAX_OBSTACLES = 9
+#: Scene seeds of base seed S are S * SEED_STRIDE + i.
+SEED_STRIDE = 1_000_000
+MAX_SCENES = SEED_STRIDE - 1
+_FILE_RE = re.compile(r"^scene-(\d{4,6})\.json$")
+
+
+def scene_file(out_dir: Path, index: int) -> Path:
+    return Path(out_dir) / f"scene-{index:04d}.json"
+
+
+def scene_spec(base_seed: int, index: int) -> tuple[int, int]:
+    """(obstacle count, scene seed) of scene ``index`` of a dataset."""
+    n = MIN_OBSTACLES + index % (MAX_OBSTACLES - MIN_OBSTACLES + 1)
+    return n, base_seed * SEED_STRIDE + index
+
+
+@dataclass
+class GenerateReport:
+    written: int
+    skipped: int
+    seconds: float
+    label_seconds: float
+
+
+def _write_atomic(path: Path, data: dict[str, Any]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            json.dump(data, fh, separators=(",", ":"), allow_nan=False)
+            fh.write("\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _is_finished(path: Path) -> bool:
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return False
+    return isinstance(doc, dict) and "ers" in doc and "scene" in doc
+
+
+def generate(
+    n_scenes: int,
+    base_seed: int,
+    out_dir: Path,
+    *,
+    processes: int | None = None,
+    config: PlannerConfig | None = None,
+    on_scene: Callable[[int, int, float], None] | None = None,
+    labeller_progress: Any = None,
+    grid: Grid | None = None,
+) -> GenerateReport:
+    """Label scenes 0..n_scenes-1 of the dataset with ``base_seed`` into ``out_dir``.
+
+    ``on_scene(done, total, seconds)`` is called after every scene (written or skipped).
+    ``grid`` overrides the default 20 x 20 grid (tests use small ones).
+    """
+    if not 1 <= n_scenes <= MAX_SCENES:
+        raise SceneError(f"--scenes must be within 1..{MAX_SCENES}, got {n_scenes}")
+    if not 0 <= base_seed < 2**31 // SEED_STRIDE:
+        raise SceneError(f"--seed must be within 0..{2**31 // SEED_STRIDE - 1}, got {base_seed}")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for stale in out_dir.glob(".scene-*.tmp"):
+        stale.unlink(missing_ok=True)
+    t0 = time.perf_counter()
+    written = skipped = 0
+    label_seconds = 0.0
+    with ExactLabeller(config, processes=processes, progress=labeller_progress) as lab:
+        for i in range(n_scenes):
+            path = scene_file(out_dir, i)
+            if path.exists() and _is_finished(path):
+                skipped += 1
+            else:
+                n, seed = scene_spec(base_seed, i)
+                scene = random_scene(n, seed, grid=grid)
+                res = lab.label(scene)
+                doc = res.to_json()
+                doc.update({"index": i, "obstacle_count": n, "scene_seed": seed})
+                _write_atomic(path, doc)
+                written += 1
+                label_seconds += float(res.provenance["seconds"])
+            if on_scene:
+                on_scene(i + 1, n_scenes, time.perf_counter() - t0)
+    return GenerateReport(written, skipped, time.perf_counter() - t0, label_seconds)
+
+
+def iter_dataset(data_dir: Path) -> Iterator[tuple[Path, dict[str, Any]]]:
+    """(path, document) of every finished scene file, sorted by name."""
+    data_dir = Path(data_dir)
+    if not data_dir.is_dir():
+        raise SceneError(f"{data_dir}: no such dataset folder")
+    files = sorted(p for p in data_dir.iterdir() if _FILE_RE.match(p.name))
+    if not files:
+        raise SceneError(f"{data_dir}: no scene-NNNN.json files")
+    for path in files:
+        try:
+            doc = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise SceneError(f"{path}: unreadable ({exc})") from None
+        yield path, doc
+
+
+def load_dataset(data_dir: Path) -> list[LabelResult]:
+    """Every labelled scene of a dataset folder."""
+    out = []
+    for path, doc in iter_dataset(data_dir):
+        try:
+            out.append(LabelResult.from_json(doc))
+        except SceneError as exc:
+            raise SceneError(f"{path}: {exc}") from None
+    return out
+
+
+def dataset_digest(data_dir: Path) -> str:
+    """sha256 over the names and bytes of a dataset's scene files (training provenance)."""
+    h = hashlib.sha256()
+    for path, _ in iter_dataset(data_dir):
+        h.update(path.name.encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+def labeller_versions(data_dir: Path) -> set[str]:
+    """Labeller versions found in a dataset (one expected)."""
+    return {
+        str(doc.get("provenance", {}).get("labeller_version", "?"))
+        for _, doc in iter_dataset(data_dir)
+    }
+
+
+__all__ = [
+    "LABELLER_VERSION",
+    "GenerateReport",
+    "dataset_digest",
+    "generate",
+    "iter_dataset",
+    "labeller_versions",
+    "load_dataset",
+    "scene_file",
+    "scene_spec",
+]

@@ -1,0 +1,59 @@
+"""Dataset generation: resumable, never rewrites a finished scene, disjoint seeds."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from ers.dataset import (
+    dataset_digest,
+    generate,
+    iter_dataset,
+    load_dataset,
+    scene_file,
+    scene_spec,
+)
+from ers.errors import SceneError
+from ers.scene import Grid
+
+GRID = Grid(x_min=0.3, x_max=0.7, y_min=-0.2, y_max=0.2, nx=2, ny=2)
+
+
+def test_obstacle_counts_spread_evenly_and_seeds_are_disjoint() -> None:
+    counts = [scene_spec(1, i)[0] for i in range(90)]
+    assert all(counts.count(n) == 10 for n in range(1, 10))
+    train = {scene_spec(1, i)[1] for i in range(100)}
+    evals = {scene_spec(2, i)[1] for i in range(90)}
+    assert not train & evals
+
+
+def test_generate_is_resumable_and_never_rewrites(tmp_path: Path) -> None:
+    out = tmp_path / "ds"
+    first = generate(2, 3, out, processes=1, grid=GRID)
+    assert (first.written, first.skipped) == (2, 0)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    # a killed run leaves at most a temporary file and a missing or partial scene
+    (out / ".scene-0002.json.123.tmp").write_text("{partial")
+    scene_file(out, 2).write_text('{"scene": {"obst')
+    again = generate(3, 3, out, processes=1, grid=GRID)
+    assert (again.written, again.skipped) == (1, 2)
+    for name, data in before.items():
+        assert (out / name).read_bytes() == data
+    assert not list(out.glob("*.tmp"))
+    docs = [doc for _, doc in iter_dataset(out)]
+    assert [d["index"] for d in docs] == [0, 1, 2]
+    assert [d["obstacle_count"] for d in docs] == [1, 2, 3]
+    assert len(load_dataset(out)) == 3
+    assert len(dataset_digest(out)) == 64
+    json.loads(scene_file(out, 2).read_text())
+
+
+def test_generate_rejects_bad_arguments(tmp_path: Path) -> None:
+    with pytest.raises(SceneError, match="scenes"):
+        generate(0, 1, tmp_path)
+    with pytest.raises(SceneError, match="seed"):
+        generate(1, -1, tmp_path)
+    with pytest.raises(SceneError, match="no such dataset"):
+        list(iter_dataset(tmp_path / "missing"))
