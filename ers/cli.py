@@ -7,10 +7,7 @@ bad input; no stack trace is printed for an error the user can fix.
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import sys
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -30,17 +27,9 @@ EXAMPLE_SCENE: dict[str, Any] = {
 
 
 def _write_json(path: Path, data: Any) -> None:
-    """Write JSON atomically: a killed process never leaves a half-written file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(data, fh, indent=None, separators=(",", ":"), allow_nan=False)
-            fh.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    from ers.fileio import atomic_write_json
+
+    atomic_write_json(path, data)
 
 
 def _positive_int(lo: int, hi: int) -> Any:

@@ -14,9 +14,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import re
-import tempfile
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -25,6 +23,7 @@ from typing import Any
 
 from ers.errors import SceneError
 from ers.exact import LABELLER_VERSION, ExactLabeller, LabelResult, PlannerConfig
+from ers.fileio import atomic_write_json
 from ers.generate import random_scene
 from ers.scene import Grid
 
@@ -53,21 +52,6 @@ class GenerateReport:
     skipped: int
     seconds: float
     label_seconds: float
-
-
-def _write_atomic(path: Path, data: dict[str, Any]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(data, fh, separators=(",", ":"), allow_nan=False)
-            fh.write("\n")
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def _is_finished(path: Path) -> bool:
@@ -116,7 +100,7 @@ def generate(
                 res = lab.label(scene)
                 doc = res.to_json()
                 doc.update({"index": i, "obstacle_count": n, "scene_seed": seed})
-                _write_atomic(path, doc)
+                atomic_write_json(path, doc)
                 written += 1
                 label_seconds += float(res.provenance["seconds"])
             if on_scene:

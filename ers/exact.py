@@ -33,7 +33,6 @@ import json
 import math
 import multiprocessing as mp
 import os
-import tempfile
 import time
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -48,6 +47,8 @@ import numpy.typing as npt
 from ers import arm
 from ers.directions import APPROACH_DIRECTIONS, FULL_MASK, N_DIRECTIONS
 from ers.errors import PlanningError, SceneError
+from ers.fileio import atomic_write_bytes
+from ers.masks import base_infeasible, table_masked
 from ers.scene import Grid, Scene, Target
 
 FloatArray = npt.NDArray[np.float64]
@@ -56,10 +57,6 @@ IntArray = npt.NDArray[np.int64]
 #: Bumped whenever a change to this module can change a label; part of every cache key
 #: and of the provenance of every label.
 LABELLER_VERSION = "1"
-
-#: Cell height of the base cylinder used for the feasibility test (m), from the facts sheet.
-BASE_RADIUS_M = arm.BASE_CYLINDER_RADIUS_M
-BASE_HEIGHT_M = arm.BASE_CYLINDER_HEIGHT_M
 
 
 @dataclass(frozen=True)
@@ -143,20 +140,6 @@ def cache_dir() -> Path:
     return path
 
 
-def _atomic_write_bytes(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 # --------------------------------------------------------------------------- geometry
 def start_configuration(base_xy: Sequence[float]) -> FloatArray:
     """JACO Home with joint 1 turned so that the arm faces the target (at the origin).
@@ -182,33 +165,6 @@ def planning_bounds(start: FloatArray) -> tuple[FloatArray, FloatArray]:
     lo[cont] = start[cont] - math.pi
     hi[cont] = start[cont] + math.pi
     return lo, hi
-
-
-def base_infeasible(scene: Scene, points: FloatArray) -> npt.NDArray[np.bool_]:
-    """Cells whose base cylinder overlaps an obstacle or the target. points: (..., 2) m."""
-    from ers.geometry import box_intersects_vertical_cylinder
-
-    flat = points.reshape(-1, 2)
-    bad = np.hypot(flat[:, 0], flat[:, 1]) < scene.target.radius + BASE_RADIUS_M
-    z0, z1 = scene.base_z, scene.base_z + BASE_HEIGHT_M
-    if not (z1 >= 0.0 and z0 <= scene.target.height):
-        bad[:] = False
-    for ob in scene.obstacles:
-        rot = ob.rotation()
-        for idx in np.flatnonzero(~bad):
-            if box_intersects_vertical_cylinder(
-                np.asarray(ob.center), np.asarray(ob.size), rot, flat[idx], BASE_RADIUS_M, z0, z1
-            ):
-                bad[idx] = True
-    return bad.reshape(points.shape[:-1])
-
-
-def table_masked(scene: Scene, points: FloatArray) -> npt.NDArray[np.bool_]:
-    """Cells on the table footprint (expanded by its clearance): ERS 0."""
-    if scene.table is None:
-        return np.zeros(points.shape[:-1], dtype=bool)
-    flat = points.reshape(-1, 2)
-    return np.asarray(scene.table.contains(flat), dtype=bool).reshape(points.shape[:-1])
 
 
 # --------------------------------------------------------------------------- capability
@@ -327,7 +283,7 @@ def goals_path(target: Target, base_z: float, grid: Grid, config: PlannerConfig)
 
         buf = io.BytesIO()
         np.save(buf, goals, allow_pickle=False)
-        _atomic_write_bytes(path, buf.getvalue())
+        atomic_write_bytes(path, buf.getvalue())
     return path
 
 
@@ -843,7 +799,7 @@ class ExactLabeller:
 
             buf = io.BytesIO()
             np.save(buf, mask, allow_pickle=False)
-            _atomic_write_bytes(mask_file, buf.getvalue())
+            atomic_write_bytes(mask_file, buf.getvalue())
         mask = _load_bound(str(mask_file))
         cdgt = np.vectorize(lambda v: int(v).bit_count(), otypes=[np.int64])(mask)
         return cdgt, mask, mask_file

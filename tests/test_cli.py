@@ -1,0 +1,112 @@
+"""The ers command line: real files, real labelling on a small grid."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from ers.cli import main
+from ers.scene import load_scene
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def test_scene_random_writes_a_valid_scene(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "scene.json"
+    assert main(["scene", "random", "--obstacles", "5", "--seed", "3", "--out", str(out)]) == 0
+    scene = load_scene(out)
+    assert len(scene.obstacles) == 5
+    assert "5 obstacles" in capsys.readouterr().out
+
+
+def test_label_then_plot(tmp_path: Path) -> None:
+    scene = tmp_path / "scene.json"
+    main(["scene", "random", "--obstacles", "2", "--seed", "4", "--out", str(scene)])
+    doc = json.loads(scene.read_text())
+    doc["grid"] = {"x_min": 0.2, "x_max": 0.8, "y_min": -0.3, "y_max": 0.3, "nx": 5, "ny": 5}
+    scene.write_text(json.dumps(doc))
+    label = tmp_path / "label.json"
+    rc = main(
+        [
+            "label",
+            str(scene),
+            "--out",
+            str(label),
+            "--nx",
+            "3",
+            "--ny",
+            "2",
+            "--processes",
+            "1",
+            "--quiet",
+        ]
+    )
+    assert rc == 0
+    out = json.loads(label.read_text())
+    assert len(out["x"]) == 3 and len(out["y"]) == 2
+    assert len(out["ers"]) == 2 and len(out["ers"][0]) == 3
+    assert set(out) >= {"x", "y", "ers", "cdgt", "mask", "normaliser", "provenance", "scene"}
+    assert {"code_version", "arm_model_hash", "budget", "seed", "seconds"} <= set(out["provenance"])
+    png = tmp_path / "heatmap.png"
+    assert main(["plot", str(label), "--out", str(png)]) == 0
+    assert png.read_bytes()[:8] == PNG_MAGIC
+
+
+@pytest.mark.parametrize(
+    "argv,needle",
+    [
+        (["label", "missing.json", "--out", "x.json"], "not found"),
+        (["plot", "missing.json", "--out", "x.png"], "no such file"),
+    ],
+)
+def test_missing_files_give_a_clear_error(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    argv: list[str],
+    needle: str,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert needle in err.lower() and "Traceback" not in err
+    assert not (tmp_path / "x.json").exists() and not (tmp_path / "x.png").exists()
+
+
+def test_invalid_scene_names_the_field(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"obstacles": [{"center": [0.3, 0.2, NaN], "size": [0.2, 0.2, 0.2]}]}')
+    out = tmp_path / "label.json"
+    assert main(["label", str(bad), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "obstacles.0.center" in err
+    assert not out.exists()
+
+
+def test_plot_refuses_a_document_that_is_not_a_label(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    doc = tmp_path / "x.json"
+    doc.write_text('{"x": [0, 1], "y": [0], "ers": [[0.1]], "scene": {}}')
+    assert main(["plot", str(doc), "--out", str(tmp_path / "p.png")]) == 2
+    assert "ers" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["scene", "random", "--obstacles", "65", "--seed", "1", "--out", "s.json"],
+        ["scene", "random", "--obstacles", "x", "--seed", "1", "--out", "s.json"],
+        ["label", "s.json", "--out", "l.json", "--nx", "0"],
+        ["label", "s.json", "--out", "l.json", "--nx", "201"],
+        ["label", "s.json", "--out", "l.json", "--processes", "0"],
+    ],
+)
+def test_out_of_range_options_are_refused(argv: list[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
