@@ -47,7 +47,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ers.geometry import FloatArray, closest_point_on_polygon
+from ers.geometry import GEOMETRY_EPS, FloatArray, point_polygon_distance
 from ers.scene import Scene
 
 #: Version of the feature definitions below; bump on any change of computed values.
@@ -66,6 +66,7 @@ L3_CAP_M = 1.0
 FF_DISTANCE_FLOOR_M = 0.05
 
 _N_FEATURES = len(BASE_FEATURES)
+_CHUNK_POINTS = 2048  # points per vectorised block (keeps temporaries in cache)
 
 
 def obstacle_footprints(scene: Scene) -> list[FloatArray]:
@@ -93,61 +94,123 @@ def _as_points(points: ArrayLike) -> FloatArray:
     return pts
 
 
-def _corridor_half_width(
-    polygon: FloatArray, points: FloatArray, unit: FloatArray, length: FloatArray
-) -> FloatArray:
-    """Largest half-width (m) of the corridor from each point to the target left by a polygon.
+class _Footprints:
+    """All footprints padded to a common vertex count ``K``, laid out ``(K, m, 1)``.
 
-    In the frame of each segment (``t`` along ``unit`` from the point, ``v`` perpendicular),
-    the part of the convex polygon inside the slab ``0 <= t <= length`` is convex, so its
-    minimum ``|v|`` is attained at one of its vertices: the polygon's vertices inside the
-    slab and the crossings of its edges with the lines ``t = 0`` and ``t = length``. If those
-    candidates have both signs of ``v`` (or a zero) the clipped part meets the segment and
-    the half-width is 0. ``inf`` where the polygon does not meet the slab.
+    A polygon with fewer than ``K`` vertices repeats its last vertex; the extra edges have
+    zero length, which changes neither the distance, the inside test nor the edge crossings.
+    """
+
+    def __init__(self, footprints: list[FloatArray]) -> None:
+        k_max = max(p.shape[0] for p in footprints)
+        verts = np.empty((k_max, len(footprints), 2), dtype=np.float64)
+        for j, poly in enumerate(footprints):
+            k = poly.shape[0]
+            verts[:k, j] = poly
+            verts[k:, j] = poly[-1]
+        self.vx = verts[:, :, 0:1]  # (K, m, 1) m
+        self.vy = verts[:, :, 1:2]
+        self.ex = np.roll(self.vx, -1, axis=0) - self.vx  # edge vectors (m)
+        self.ey = np.roll(self.vy, -1, axis=0) - self.vy
+        len2 = self.ex * self.ex + self.ey * self.ey
+        self.inv_len2 = np.divide(1.0, len2, out=np.zeros_like(len2), where=len2 > 0.0)
+        # Only polygons with an interior (>= 3 vertices) contain points.
+        self.solid = np.array([p.shape[0] >= 3 for p in footprints])[:, None]  # (m, 1)
+
+
+def _distances(
+    fp: _Footprints, px: FloatArray, py: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Footprint distances and the offset to the closest point of the closest footprint.
 
     Parameters
     ----------
-    polygon : ndarray
-        ``(k, 2)`` convex polygon (m).
-    points : ndarray
-        ``(N, 2)`` segment start points (m).
-    unit : ndarray
-        ``(N, 2)`` unit vectors from the points towards the target.
+    fp : _Footprints
+        The padded footprints (``m`` of them).
+    px, py : ndarray
+        ``(n,)`` point coordinates (m).
+
+    Returns
+    -------
+    dist : ndarray
+        ``(m, n)`` distance (m) from each point to each footprint (0 inside or on it).
+    off_x, off_y : ndarray
+        ``(n,)`` vector (m) from each point to the closest point of its closest footprint
+        (first in scene order on ties); 0 inside.
+    """
+    rx = px - fp.vx  # (K, m, n): point relative to each edge start
+    ry = py - fp.vy
+    t = rx * fp.ex
+    t += ry * fp.ey
+    t *= fp.inv_len2
+    np.clip(t, 0.0, 1.0, out=t)
+    dx = rx - t * fp.ex  # point minus closest point of the edge
+    dy = ry - t * fp.ey
+    d2 = dx * dx
+    d2 += dy * dy
+    cross = fp.ex * ry
+    cross -= fp.ey * rx
+    inside = np.all(cross >= -GEOMETRY_EPS, axis=0) & fp.solid  # (m, n)
+    dist: FloatArray = np.where(inside, 0.0, np.sqrt(d2.min(axis=0)))
+
+    cols = np.arange(px.shape[0])
+    j_best = np.argmin(dist, axis=0)  # (n,)
+    k_best = np.argmin(d2[:, j_best, cols], axis=0)
+    on = ~inside[j_best, cols]
+    off_x: FloatArray = np.where(on, -dx[k_best, j_best, cols], 0.0)
+    off_y: FloatArray = np.where(on, -dy[k_best, j_best, cols], 0.0)
+    return dist, off_x, off_y
+
+
+def _corridor_half_widths(
+    fp: _Footprints, ux: FloatArray, uy: FloatArray, length: FloatArray
+) -> FloatArray:
+    """Largest half-width (m) of the corridor from each point to the target left by each footprint.
+
+    The segment runs from the target (origin) to ``length * (ux, uy)``. In its frame
+    (``s = q . u`` along it from the target, ``v = q x u`` perpendicular), the part of a convex
+    polygon inside the slab ``0 <= s <= length`` is convex, so its minimum ``|v|`` is attained
+    at one of its vertices: the polygon's vertices inside the slab and the crossings of its
+    edges with the lines ``s = 0`` and ``s = length``. If those candidates have both signs of
+    ``v`` (or a zero), the clipped part meets the segment and the half-width is 0.
+
+    Parameters
+    ----------
+    fp : _Footprints
+        The padded footprints (``m`` of them).
+    ux, uy : ndarray
+        ``(n,)`` unit vectors from the target towards the points.
     length : ndarray
-        ``(N,)`` segment lengths (m), all > 0.
+        ``(n,)`` segment lengths (m).
 
     Returns
     -------
     ndarray
-        ``(N,)`` half-widths (m), ``>= 0`` or ``inf``.
+        ``(m, n)`` half-widths (m): ``>= 0``, ``inf`` where the footprint misses the slab.
     """
-    rel_x = polygon[None, :, 0] - points[:, 0:1]  # (N, k)
-    rel_y = polygon[None, :, 1] - points[:, 1:2]
-    ux = unit[:, 0:1]
-    uy = unit[:, 1:2]
-    t = rel_x * ux + rel_y * uy  # along the segment
-    v = ux * rel_y - uy * rel_x  # perpendicular (left positive)
-    ell = length[:, None]
+    s = fp.vx * ux  # (K, m, n)
+    s += fp.vy * uy
+    v = fp.vx * uy
+    v -= fp.vy * ux
+    s_next = np.roll(s, -1, axis=0)
+    v_next = np.roll(v, -1, axis=0)
+    ds = s_next - s
+    with np.errstate(divide="ignore", invalid="ignore"):
+        slope = (v_next - v) / ds  # dv/ds along each edge; only used where ds != 0
 
-    inf = np.inf
-    in_slab = (t >= 0.0) & (t <= ell)
-    v_min = np.where(in_slab, v, inf).min(axis=1)
-    v_max = np.where(in_slab, v, -inf).max(axis=1)
-
-    t_next = np.roll(t, -1, axis=1)
-    v_next = np.roll(v, -1, axis=1)
-    dt = t_next - t
-    safe_dt = np.where(dt != 0.0, dt, 1.0)
-    for level in (np.zeros_like(ell), ell):
-        crosses = (t - level) * (t_next - level) < 0.0  # strict: dt != 0 here
-        s = (level - t) / safe_dt
-        v_cross = v + s * (v_next - v)
-        v_min = np.minimum(v_min, np.where(crosses, v_cross, inf).min(axis=1))
-        v_max = np.maximum(v_max, np.where(crosses, v_cross, -inf).max(axis=1))
+    in_slab = (s >= 0.0) & (s <= length)
+    cand = np.where(in_slab, v, np.nan)
+    lo: FloatArray = np.fmin.reduce(cand, axis=0)  # NaN when there is no candidate
+    hi: FloatArray = np.fmax.reduce(cand, axis=0)
+    for s_rel, s_rel_next in ((s, s_next), (s - length, s_next - length)):
+        crosses = s_rel * s_rel_next < 0.0  # strict, so ds != 0
+        cand = np.where(crosses, v - s_rel * slope, np.nan)
+        lo = np.fmin(lo, np.fmin.reduce(cand, axis=0))
+        hi = np.fmax(hi, np.fmax.reduce(cand, axis=0))
 
     half: FloatArray = np.where(
-        v_min > 0.0, v_min, np.where(v_max < 0.0, -v_max, 0.0)
-    )  # v_min > 0 also covers "no candidate" (v_min = inf)
+        lo > 0.0, lo, np.where(hi < 0.0, -hi, np.where(np.isnan(lo), np.inf, 0.0))
+    )
     return half
 
 
@@ -181,63 +244,57 @@ def compute_features(
     ):
         raise ValueError(f"ff_n_closest must be a positive int or None, got {ff_n_closest!r}")
     pts = _as_points(points)
-    n = pts.shape[0]
-    out = np.empty((n, _N_FEATURES), dtype=np.float64)
-    l2 = np.hypot(pts[:, 0], pts[:, 1])
+    n_pts = pts.shape[0]
+    out = np.empty((n_pts, _N_FEATURES), dtype=np.float64)
+    px = np.ascontiguousarray(pts[:, 0])
+    py = np.ascontiguousarray(pts[:, 1])
+    l2 = np.hypot(px, py)
     out[:, 1] = l2
     footprints = obstacle_footprints(scene)
-    if not footprints or n == 0:
+    if not footprints or n_pts == 0:
         out[:, 0] = L1_CAP_M
         out[:, 2] = THETA_NO_OBSTACLE
         out[:, 3] = L3_CAP_M
         out[:, 4] = 0.0
         return out
 
+    fp = _Footprints(footprints)
     at_target = l2 == 0.0
     safe_l2 = np.where(at_target, 1.0, l2)
-    unit = -pts / safe_l2[:, None]  # direction to the target
-    moving = ~at_target
-
+    ux = px / safe_l2  # unit vector from the target towards the point
+    uy = py / safe_l2
     m = len(footprints)
-    dist = np.empty((n, m), dtype=np.float64)
-    best_d = np.full(n, np.inf)
-    best_c = np.zeros((n, 2))
-    half = np.full(n, np.inf)
-    origin_clear = np.inf  # m, distance from the target to the closest footprint
-    origin = np.zeros((1, 2))
-    for j, poly in enumerate(footprints):
-        closest = closest_point_on_polygon(pts, poly)
-        d = np.hypot(closest[:, 0] - pts[:, 0], closest[:, 1] - pts[:, 1])
-        dist[:, j] = d
-        better = d < best_d
-        best_d = np.where(better, d, best_d)
-        best_c = np.where(better[:, None], closest, best_c)
-        half = np.minimum(half, _corridor_half_width(poly, pts, unit, safe_l2))
-        c0 = closest_point_on_polygon(origin, poly)[0]
-        origin_clear = min(origin_clear, math.hypot(float(c0[0]), float(c0[1])))
+    dist = np.empty((m, n_pts), dtype=np.float64)
+    off_x = np.empty(n_pts, dtype=np.float64)
+    off_y = np.empty(n_pts, dtype=np.float64)
+    half = np.empty((m, n_pts), dtype=np.float64)
+    for lo in range(0, n_pts, _CHUNK_POINTS):  # chunks keep the (K, m, n) arrays in cache
+        sl = slice(lo, lo + _CHUNK_POINTS)
+        dist[:, sl], off_x[sl], off_y[sl] = _distances(fp, px[sl], py[sl])
+        half[:, sl] = _corridor_half_widths(fp, ux[sl], uy[sl], l2[sl])
+    best_d = dist.min(axis=0)
 
     # L1
     out[:, 0] = np.minimum(best_d, L1_CAP_M)
 
-    # theta = atan2(|a x b|, a . b) with a = to the closest point, b = to the target
-    ax = best_c[:, 0] - pts[:, 0]
-    ay = best_c[:, 1] - pts[:, 1]
-    bx = -pts[:, 0]
-    by = -pts[:, 1]
-    theta = np.arctan2(np.abs(ax * by - ay * bx), ax * bx + ay * by)
+    # theta = atan2(|a x b|, a . b), a = offset to the closest point, b = -p (to the target)
+    theta = np.arctan2(np.abs(off_y * px - off_x * py), -(off_x * px + off_y * py))
     out[:, 2] = np.where((best_d == 0.0) | at_target, 0.0, theta)
 
     # L3
-    l3 = np.minimum(2.0 * half, L3_CAP_M)
-    out[:, 3] = np.where(moving, l3, min(2.0 * origin_clear, L3_CAP_M))
+    out[:, 3] = np.minimum(2.0 * half.min(axis=0), L3_CAP_M)
+    if np.any(at_target):
+        origin = np.zeros((1, 2))
+        clear = min(float(point_polygon_distance(origin, p)[0]) for p in footprints)
+        out[at_target, 3] = min(2.0 * clear, L3_CAP_M)
 
     # FF (eq. 5)
-    volumes = np.array([o.volume() for o in scene.obstacles], dtype=np.float64)
-    weight = volumes[None, :] / np.maximum(dist, FF_DISTANCE_FLOOR_M) ** 2  # (N, m)
+    volumes = np.array([o.volume() for o in scene.obstacles], dtype=np.float64)[:, None]
+    weight = volumes / np.maximum(dist, FF_DISTANCE_FLOOR_M) ** 2  # (m, N) m
     if ff_n_closest is not None and ff_n_closest < m:
-        order = np.argsort(dist, axis=1, kind="stable")[:, :ff_n_closest]
-        weight = np.take_along_axis(weight, order, axis=1)
-    out[:, 4] = weight.sum(axis=1)
+        order = np.argsort(dist, axis=0, kind="stable")[:ff_n_closest]
+        weight = np.take_along_axis(weight, order, axis=0)
+    out[:, 4] = weight.sum(axis=0)
     return out
 
 

@@ -6,11 +6,19 @@ service can apply the same masks without the simulator.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import numpy.typing as npt
 
 from ers import arm
-from ers.geometry import box_intersects_vertical_cylinder
+from ers.geometry import (
+    GEOMETRY_EPS,
+    box_corners,
+    box_slab_projection,
+    convex_hull,
+    point_polygon_distance,
+)
 from ers.scene import Scene
 
 FloatArray = npt.NDArray[np.float64]
@@ -21,6 +29,26 @@ BASE_RADIUS_M = arm.BASE_CYLINDER_RADIUS_M
 BASE_HEIGHT_M = arm.BASE_CYLINDER_HEIGHT_M
 
 
+def base_blocking_polygon(
+    center: Sequence[float], size: Sequence[float], rotation: FloatArray, z0: float, z1: float
+) -> FloatArray | None:
+    """Plan-view shape of the part of a box between heights z0 and z1 (None if none).
+
+    A vertical cylinder with its axis at p, spanning z0..z1, overlaps the box exactly when
+    p is closer than the radius to this polygon (as
+    :func:`ers.geometry.box_intersects_vertical_cylinder` tests one point at a time).
+    """
+    c = np.asarray(center, dtype=np.float64)
+    rot = np.asarray(rotation, dtype=np.float64)
+    corners = box_corners(c, size, rot)
+    lo, hi = max(float(corners[:, 2].min()), z0), min(float(corners[:, 2].max()), z1)
+    if hi - lo <= GEOMETRY_EPS:
+        return None
+    if abs(rot[2, 0]) <= GEOMETRY_EPS and abs(rot[2, 1]) <= GEOMETRY_EPS:
+        return convex_hull(corners[:4, :2])
+    return box_slab_projection(c, size, rot, lo, hi)
+
+
 def base_infeasible(scene: Scene, points: FloatArray) -> BoolArray:
     """Cells whose base cylinder overlaps an obstacle or the target. points: (..., 2) m."""
     flat = np.asarray(points, dtype=np.float64).reshape(-1, 2)
@@ -29,16 +57,9 @@ def base_infeasible(scene: Scene, points: FloatArray) -> BoolArray:
     if z1 >= 0.0 and z0 <= scene.target.height:
         bad |= np.hypot(flat[:, 0], flat[:, 1]) < scene.target.radius + BASE_RADIUS_M
     for ob in scene.obstacles:
-        rot = ob.rotation()
-        center, size = np.asarray(ob.center), np.asarray(ob.size)
-        # cheap reject: farther than the box's circumradius plus the base radius
-        reach = float(np.linalg.norm(size)) / 2 + BASE_RADIUS_M
-        near = np.hypot(flat[:, 0] - center[0], flat[:, 1] - center[1]) <= reach
-        for idx in np.flatnonzero(near & ~bad):
-            if box_intersects_vertical_cylinder(
-                center, size, rot, flat[idx], BASE_RADIUS_M, z0, z1
-            ):
-                bad[idx] = True
+        region = base_blocking_polygon(ob.center, ob.size, ob.rotation(), z0, z1)
+        if region is not None:
+            bad |= point_polygon_distance(flat, region) < BASE_RADIUS_M
     return bad.reshape(np.shape(points)[:-1])
 
 

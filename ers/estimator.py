@@ -1,0 +1,283 @@
+"""Learned ERS estimator (DESIGN section 4): bagging of 200 CART regression trees.
+
+Inputs per cell are the paper's plan-view features (:mod:`ers.features`) plus, where the
+ablation shows it helps, ``free_ers``: the ERS of the same base position with no obstacle
+(the empty-scene label, what inverse-reachability tools give), bilinearly interpolated
+from the default grid and stored inside the model, so that estimating needs neither
+PyBullet nor the labeller.
+
+Prediction evaluates every tree directly (``tree_.predict`` on a float32 matrix, skipping
+scikit-learn's per-call input validation, which would cost more than the trees on a
+20 x 20 grid); the mean is the estimate and the spread across trees its uncertainty.
+Output is clipped to [0, 1], then infeasible base cells and the table footprint are set
+to 0 (:mod:`ers.masks`).
+"""
+
+from __future__ import annotations
+
+import io
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from ers.errors import ErsError
+from ers.exact import LabelResult
+from ers.features import BASE_FEATURES, FEATURE_SET_VERSION, compute_features
+from ers.masks import zero_cells
+from ers.scene import Grid, Scene, Target
+
+FloatArray = npt.NDArray[np.float64]
+
+#: Every feature the estimator knows; a model uses a subset (its ``feature_names``).
+ALL_FEATURES = (*BASE_FEATURES, "free_ers")
+DEFAULT_FEATURES = ALL_FEATURES
+#: Version of the estimator's feature pipeline, recorded in every model's manifest.
+ESTIMATOR_FEATURE_VERSION = f"{FEATURE_SET_VERSION}+free_ers.1"
+
+
+class ModelError(ErsError):
+    """A model cannot be trained, loaded or used."""
+
+
+@dataclass(frozen=True)
+class FreeMap:
+    """Empty-scene ERS on a regular grid of cell centres (for the ``free_ers`` feature)."""
+
+    xs: FloatArray  # (nx,) m
+    ys: FloatArray  # (ny,) m
+    ers: FloatArray  # (ny, nx)
+    target: dict[str, float]
+    base_z: float
+
+    def at(self, points: FloatArray) -> FloatArray:
+        """Bilinear interpolation at (N, 2) points; 0 outside the grid's cell centres."""
+        x, y = points[:, 0], points[:, 1]
+        fx = np.interp(x, self.xs, np.arange(len(self.xs), dtype=np.float64))
+        fy = np.interp(y, self.ys, np.arange(len(self.ys), dtype=np.float64))
+        x0 = np.clip(np.floor(fx).astype(np.int64), 0, max(len(self.xs) - 2, 0))
+        y0 = np.clip(np.floor(fy).astype(np.int64), 0, max(len(self.ys) - 2, 0))
+        x1 = np.minimum(x0 + 1, len(self.xs) - 1)
+        y1 = np.minimum(y0 + 1, len(self.ys) - 1)
+        tx, ty = fx - x0, fy - y0
+        e = self.ers
+        val = (
+            e[y0, x0] * (1 - tx) * (1 - ty)
+            + e[y0, x1] * tx * (1 - ty)
+            + e[y1, x0] * (1 - tx) * ty
+            + e[y1, x1] * tx * ty
+        )
+        outside = (x < self.xs[0]) | (x > self.xs[-1]) | (y < self.ys[0]) | (y > self.ys[-1])
+        return np.where(outside, 0.0, val)
+
+    @classmethod
+    def from_label(cls, label: LabelResult) -> FreeMap:
+        return cls(
+            xs=np.asarray(label.x, dtype=np.float64),
+            ys=np.asarray(label.y, dtype=np.float64),
+            ers=np.asarray(label.ers, dtype=np.float64),
+            target=label.scene.target.model_dump(),
+            base_z=label.scene.base_z,
+        )
+
+
+@dataclass
+class Estimate:
+    """An estimated ERS grid: ny rows of nx values, like a label."""
+
+    x: list[float]
+    y: list[float]
+    ers: FloatArray  # (ny, nx)
+    std: FloatArray  # (ny, nx)
+    timings_ms: dict[str, float] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+
+
+class ErsEstimator:
+    """Bagging of CART regression trees over per-cell features.
+
+    Parameters follow scikit-learn's conventions: ``__init__`` only stores them, fitted
+    state ends in ``_``.
+    """
+
+    def __init__(
+        self,
+        *,
+        n_estimators: int = 200,
+        feature_names: Sequence[str] = DEFAULT_FEATURES,
+        min_samples_leaf: int = 1,
+        random_state: int = 0,
+        n_jobs: int | None = None,
+    ) -> None:
+        unknown = [f for f in feature_names if f not in ALL_FEATURES]
+        if unknown or not feature_names:
+            raise ModelError(f"unknown features {unknown}; choose from {list(ALL_FEATURES)}")
+        self.n_estimators = n_estimators
+        self.feature_names = tuple(feature_names)
+        self.min_samples_leaf = min_samples_leaf
+        self.random_state = random_state
+        self.n_jobs = n_jobs
+
+    # ------------------------------------------------------------------ features
+    def _features(self, scene: Scene, points: FloatArray, free: FreeMap | None) -> FloatArray:
+        base = compute_features(scene, points)
+        cols = []
+        for name in self.feature_names:
+            if name == "free_ers":
+                if free is None:
+                    raise ModelError("the free_ers feature needs the empty-scene map")
+                cols.append(free.at(points))
+            else:
+                cols.append(base[:, BASE_FEATURES.index(name)])
+        return np.stack(cols, axis=1)
+
+    # ------------------------------------------------------------------ fit
+    def fit(self, labels: Sequence[LabelResult], free_map: FreeMap | None) -> ErsEstimator:
+        """Train on exactly labelled scenes (every cell of every grid is one example).
+
+        Cells that are 0 by the masks (infeasible base, table) are left out: the masks,
+        not the trees, decide them at prediction time.
+        """
+        from sklearn.ensemble import BaggingRegressor
+        from sklearn.tree import DecisionTreeRegressor
+
+        if not labels:
+            raise ModelError("no training scenes")
+        t0 = time.perf_counter()
+        xs, ys = [], []
+        for lab in labels:
+            pts = lab.scene.grid.points().reshape(-1, 2)
+            keep = ~zero_cells(lab.scene, pts)
+            xs.append(self._features(lab.scene, pts[keep], free_map))
+            ys.append(np.asarray(lab.ers, dtype=np.float64).reshape(-1)[keep])
+        x = np.concatenate(xs).astype(np.float32)
+        y = np.concatenate(ys)
+        model = BaggingRegressor(
+            estimator=DecisionTreeRegressor(min_samples_leaf=self.min_samples_leaf),
+            n_estimators=self.n_estimators,
+            random_state=self.random_state,
+            n_jobs=self.n_jobs,
+        )
+        model.fit(x, y)
+        self.model_ = model
+        self.free_map_ = free_map
+        self.n_training_examples_ = int(len(y))
+        self.training_target_ = labels[0].scene.target.model_dump()
+        self.training_base_z_ = float(labels[0].scene.base_z)
+        self.fit_seconds_ = time.perf_counter() - t0
+        self._prepare()
+        return self
+
+    def _prepare(self) -> None:
+        """Cache what prediction needs: the raw trees and which columns each one sees."""
+        model = self.model_
+        self._trees = [est.tree_ for est in model.estimators_]
+        self._cols = [np.asarray(f, dtype=np.int64) for f in model.estimators_features_]
+        self._all_cols = all(len(c) == len(self.feature_names) for c in self._cols) and all(
+            np.array_equal(c, np.arange(len(self.feature_names))) for c in self._cols
+        )
+
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "model_"):
+            raise ModelError("the estimator is not trained")
+
+    # ------------------------------------------------------------------ predict
+    def predict_points(self, scene: Scene, points: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Raw (unmasked, clipped) mean and spread across trees at (N, 2) points."""
+        self._check_fitted()
+        x = np.ascontiguousarray(self._features(scene, points, self.free_map_), dtype=np.float32)
+        per_tree = np.empty((len(self._trees), len(x)), dtype=np.float64)
+        for i, tree in enumerate(self._trees):
+            xi = x if self._all_cols else np.ascontiguousarray(x[:, self._cols[i]])
+            per_tree[i] = tree.predict(xi)[:, 0, 0] if tree.n_outputs > 1 else tree.predict(xi).ravel()
+        mean = np.clip(per_tree.mean(axis=0), 0.0, 1.0)
+        std = per_tree.std(axis=0)
+        return mean, std
+
+    def estimate(self, scene: Scene, grid: Grid | None = None) -> Estimate:
+        """The estimated ERS grid of ``scene`` (on ``grid``, default the scene's own)."""
+        self._check_fitted()
+        t0 = time.perf_counter()
+        grid = grid or scene.grid
+        pts = grid.points()
+        flat = pts.reshape(-1, 2)
+        t1 = time.perf_counter()
+        mean, std = self.predict_points(scene, flat)
+        t2 = time.perf_counter()
+        zero = zero_cells(scene, flat)
+        mean = np.where(zero, 0.0, mean)
+        std = np.where(zero, 0.0, std)
+        t3 = time.perf_counter()
+        warnings = []
+        if scene.target.model_dump() != self.training_target_ or scene.base_z != self.training_base_z_:
+            warnings.append(
+                "the model was trained for target "
+                f"{self.training_target_} and base_z {self.training_base_z_} m; this scene "
+                "differs, so the estimate is an extrapolation"
+            )
+        if len(scene.obstacles) > 9:
+            warnings.append("the model was trained on scenes with 1 to 9 obstacles")
+        return Estimate(
+            x=[float(v) for v in grid.xs()],
+            y=[float(v) for v in grid.ys()],
+            ers=mean.reshape(grid.ny, grid.nx),
+            std=std.reshape(grid.ny, grid.nx),
+            timings_ms={
+                "grid": 1e3 * (t1 - t0),
+                "features_and_trees": 1e3 * (t2 - t1),
+                "masks": 1e3 * (t3 - t2),
+            },
+            warnings=warnings,
+        )
+
+    # ------------------------------------------------------------------ persistence
+    def to_bytes(self) -> bytes:
+        """Serialised model (joblib). Load only bytes whose digest was checked."""
+        import joblib
+
+        self._check_fitted()
+        state = {
+            "format": 1,
+            "params": {
+                "n_estimators": self.n_estimators,
+                "feature_names": list(self.feature_names),
+                "min_samples_leaf": self.min_samples_leaf,
+                "random_state": self.random_state,
+            },
+            "model": self.model_,
+            "free_map": self.free_map_,
+            "n_training_examples": self.n_training_examples_,
+            "training_target": self.training_target_,
+            "training_base_z": self.training_base_z_,
+            "fit_seconds": self.fit_seconds_,
+        }
+        buf = io.BytesIO()
+        joblib.dump(state, buf, compress=3)
+        return buf.getvalue()
+
+    @classmethod
+    def from_verified_bytes(cls, data: bytes) -> ErsEstimator:
+        """Rebuild from :meth:`to_bytes` output. ``data`` MUST come from a digest-checked
+        source (``model_store.ModelStore.load_artifact``): unpickling runs code."""
+        import joblib
+
+        try:
+            state: dict[str, Any] = joblib.load(io.BytesIO(data))
+            est = cls(**state["params"])
+            est.model_ = state["model"]
+            est.free_map_ = state["free_map"]
+            est.n_training_examples_ = int(state["n_training_examples"])
+            est.training_target_ = dict(state["training_target"])
+            est.training_base_z_ = float(state["training_base_z"])
+            est.fit_seconds_ = float(state["fit_seconds"])
+            est._prepare()
+        except (KeyError, TypeError, ValueError, EOFError, AttributeError) as exc:
+            raise ModelError(f"model artifact is not an ERS estimator: {exc}") from exc
+        return est
+
+
+def default_target() -> Target:
+    return Target()
