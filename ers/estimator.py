@@ -24,19 +24,21 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from ers.directions import N_DIRECTIONS
 from ers.errors import ErsError
 from ers.exact import LabelResult
 from ers.features import BASE_FEATURES, FEATURE_SET_VERSION, compute_features
+from ers.hand import hand_clear_mask
 from ers.masks import zero_cells
 from ers.scene import Grid, Scene, Target
 
 FloatArray = npt.NDArray[np.float64]
 
 #: Every feature the estimator knows; a model uses a subset (its ``feature_names``).
-ALL_FEATURES = (*BASE_FEATURES, "free_ers")
+ALL_FEATURES = (*BASE_FEATURES, "free_ers", "open_ers")
 DEFAULT_FEATURES = ALL_FEATURES
 #: Version of the estimator's feature pipeline, recorded in every model's manifest.
-ESTIMATOR_FEATURE_VERSION = f"{FEATURE_SET_VERSION}+free_ers.1"
+ESTIMATOR_FEATURE_VERSION = f"{FEATURE_SET_VERSION}+free_ers.1+open_ers.1"
 
 
 class ModelError(ErsError):
@@ -50,8 +52,30 @@ class FreeMap:
     xs: FloatArray  # (nx,) m
     ys: FloatArray  # (ny,) m
     ers: FloatArray  # (ny, nx)
+    mask: npt.NDArray[np.int64]  # (ny, nx) 17-bit direction masks
+    normaliser: int
     target: dict[str, float]
     base_z: float
+
+    def open_fraction(self, points: FloatArray, clear_mask: int) -> FloatArray:
+        """Directions that work at the nearest cell of the empty scene AND leave the hand
+        clear of this scene's obstacles, over the normaliser (the ``open_ers`` feature)."""
+        ix = np.clip(
+            np.rint(np.interp(points[:, 0], self.xs, np.arange(len(self.xs)))), 0, len(self.xs) - 1
+        )
+        iy = np.clip(
+            np.rint(np.interp(points[:, 1], self.ys, np.arange(len(self.ys)))), 0, len(self.ys) - 1
+        )
+        m = self.mask[iy.astype(np.int64), ix.astype(np.int64)] & clear_mask
+        bits = (m[:, None] >> np.arange(N_DIRECTIONS)) & 1
+        frac = bits.sum(axis=1) / max(self.normaliser, 1)
+        outside = (
+            (points[:, 0] < self.xs[0] - 1e-9)
+            | (points[:, 0] > self.xs[-1] + 1e-9)
+            | (points[:, 1] < self.ys[0] - 1e-9)
+            | (points[:, 1] > self.ys[-1] + 1e-9)
+        )
+        return np.where(outside, 0.0, np.minimum(frac, 1.0))
 
     def at(self, points: FloatArray) -> FloatArray:
         """Bilinear interpolation at (N, 2) points; 0 outside the grid's cell centres."""
@@ -79,6 +103,8 @@ class FreeMap:
             xs=np.asarray(label.x, dtype=np.float64),
             ys=np.asarray(label.y, dtype=np.float64),
             ers=np.asarray(label.ers, dtype=np.float64),
+            mask=np.asarray(label.mask, dtype=np.int64),
+            normaliser=int(label.normaliser),
             target=label.scene.target.model_dump(),
             base_z=label.scene.base_z,
         )
@@ -126,10 +152,14 @@ class ErsEstimator:
         base = compute_features(scene, points)
         cols = []
         for name in self.feature_names:
+            if name in ("free_ers", "open_ers") and free is None:
+                raise ModelError(f"the {name} feature needs the empty-scene map")
             if name == "free_ers":
-                if free is None:
-                    raise ModelError("the free_ers feature needs the empty-scene map")
+                assert free is not None
                 cols.append(free.at(points))
+            elif name == "open_ers":
+                assert free is not None
+                cols.append(free.open_fraction(points, hand_clear_mask(scene)))
             else:
                 cols.append(base[:, BASE_FEATURES.index(name)])
         return np.stack(cols, axis=1)
@@ -192,7 +222,9 @@ class ErsEstimator:
         per_tree = np.empty((len(self._trees), len(x)), dtype=np.float64)
         for i, tree in enumerate(self._trees):
             xi = x if self._all_cols else np.ascontiguousarray(x[:, self._cols[i]])
-            per_tree[i] = tree.predict(xi)[:, 0, 0] if tree.n_outputs > 1 else tree.predict(xi).ravel()
+            per_tree[i] = (
+                tree.predict(xi)[:, 0, 0] if tree.n_outputs > 1 else tree.predict(xi).ravel()
+            )
         mean = np.clip(per_tree.mean(axis=0), 0.0, 1.0)
         std = per_tree.std(axis=0)
         return mean, std
@@ -212,7 +244,10 @@ class ErsEstimator:
         std = np.where(zero, 0.0, std)
         t3 = time.perf_counter()
         warnings = []
-        if scene.target.model_dump() != self.training_target_ or scene.base_z != self.training_base_z_:
+        if (
+            scene.target.model_dump() != self.training_target_
+            or scene.base_z != self.training_base_z_
+        ):
             warnings.append(
                 "the model was trained for target "
                 f"{self.training_target_} and base_z {self.training_base_z_} m; this scene "

@@ -1,9 +1,10 @@
 """Plan-view features of the paper's ERS estimator (DESIGN §4, paper §IV, eq. 5).
 
 All features are computed in plan view (x, y) with the target at the origin, for many base
-positions at once (vectorised over points; the only Python loops are over obstacles and
-over a footprint's edges). Obstacles are represented by their plan-view footprints
-(``Obstacle.footprint()``: a CCW convex polygon, 0 distance inside, closed-set semantics).
+positions at once: vectorised over points, with Python loops only over obstacles (setup)
+and over blocks of points. Obstacles are represented by their plan-view footprints
+(``Obstacle.footprint()``: a CCW convex polygon; closed-set semantics, distance 0 inside or
+on the boundary).
 
 Columns of ``compute_features`` (``BASE_FEATURES`` order), with units:
 
@@ -18,8 +19,9 @@ Columns of ``compute_features`` (``BASE_FEATURES`` order), with units:
     lies straight behind.
 ``L3`` (m)
     width of the widest obstacle-free corridor: the largest ``w`` (capped at ``L3_CAP_M``)
-    such that the rectangle of width ``w`` centred on the segment from the point to the
-    target (not extended beyond its endpoints) overlaps no footprint.
+    such that the closed rectangle of width ``w`` centred on the segment from the point to
+    the target (not extended beyond its endpoints) overlaps no footprint (touching counts
+    as overlapping, so ``w`` is the supremum of the free widths).
 ``FF`` (m^3 / m^2 = m)
     force field of eq. 5: sum over the ``n`` closest obstacles of
     ``volume / max(d, FF_DISTANCE_FLOOR_M)^2`` with ``d`` the footprint distance (as for
@@ -29,13 +31,25 @@ Fixed values (documented conventions):
 
 * no obstacles: ``L1 = L1_CAP_M``, ``theta = THETA_NO_OBSTACLE`` ("obstacle behind"),
   ``L3 = L3_CAP_M``, ``FF = 0``;
-* point inside (or on) a footprint (``L1 = 0``): ``theta = 0``; L3 is then 0 as well;
+* point inside (or on) a footprint (``L1 = 0``): ``theta = 0`` (and L3 is 0 there too);
 * point at the target (``L2 = 0``): ``theta = 0``; the segment degenerates and its
-  direction is undefined, so ``L3 = min(L3_CAP_M, 2 * dist(origin, footprints))``: the
+  direction is undefined, so ``L3 = min(L3_CAP_M, 2 * dist(target, footprints))``: the
   diameter of the largest obstacle-free disc at the target, which is the smallest limit of
-  L3 over all directions of approach to the target;
-* ties for "closest obstacle" (theta, FF with ``ff_n_closest``) go to the obstacle listed
+  L3 over the directions of approach to the target;
+* ties for "closest obstacle" (theta; FF with ``ff_n_closest``) go to the obstacle listed
   first in the scene.
+
+Method notes. L1 and theta use the exact point-rectangle distance in each rectangle's frame
+for yaw-only obstacles (the usual case) and an exact vectorised point-convex-polygon
+distance (same semantics as ``ers.geometry.point_polygon_distance``) for the others. L3 is
+computed exactly with the separating-axis theorem: the corridor rectangle of half-width
+``h`` and a footprint are disjoint iff one of the axes {segment direction, segment normal,
+footprint edge normals} separates them, and on each axis separation holds for ``h`` below
+an explicit threshold, so the largest free half-width is the largest threshold. This gives
+the same value as clipping the footprint to the slab ``0 <= t <= L2`` along the segment and
+taking its minimum ``|v|`` across the segment (the brute-force test checks it). The
+footprint of a box is a zonogon (centre plus the plan-view projections of its three
+half-axis vectors), which gives its projection on any axis in closed form.
 
 ``FEATURE_SET_VERSION`` must be bumped whenever any value computed here changes.
 """
@@ -48,7 +62,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ers.geometry import GEOMETRY_EPS, FloatArray, point_polygon_distance
-from ers.scene import Scene
+from ers.scene import Obstacle, Scene
 
 #: Version of the feature definitions below; bump on any change of computed values.
 FEATURE_SET_VERSION = "1"
@@ -66,7 +80,8 @@ L3_CAP_M = 1.0
 FF_DISTANCE_FLOOR_M = 0.05
 
 _N_FEATURES = len(BASE_FEATURES)
-_CHUNK_POINTS = 2048  # points per vectorised block (keeps temporaries in cache)
+_CHUNK_POINTS = 2048  # points per vectorised block (keeps the temporaries in cache)
+_MIN_GENERATOR_M = 1e-12  # m, shorter projected half-axes are treated as zero
 
 
 def obstacle_footprints(scene: Scene) -> list[FloatArray]:
@@ -94,11 +109,43 @@ def _as_points(points: ArrayLike) -> FloatArray:
     return pts
 
 
-class _Footprints:
-    """All footprints padded to a common vertex count ``K``, laid out ``(K, m, 1)``.
+# --- distances (L1, theta, FF) ------------------------------------------------------------
+
+
+class _Rects:
+    """Yaw-only footprints as rectangles: centre, orientation, half sides; arrays ``(m, 1)``."""
+
+    def __init__(self, obstacles: list[Obstacle]) -> None:
+        yaw = np.array([o.yaw_angle() for o in obstacles], dtype=np.float64)[:, None]
+        self.cx = np.array([o.center[0] for o in obstacles], dtype=np.float64)[:, None]
+        self.cy = np.array([o.center[1] for o in obstacles], dtype=np.float64)[:, None]
+        self.cos = np.cos(yaw)
+        self.sin = np.sin(yaw)
+        self.hx = np.array([o.size[0] / 2.0 for o in obstacles], dtype=np.float64)[:, None]
+        self.hy = np.array([o.size[1] / 2.0 for o in obstacles], dtype=np.float64)[:, None]
+
+    def distances(
+        self, px: FloatArray, py: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Distances ``(m, n)`` (m) and offsets ``(m, n)`` (m) from each point to the closest
+        point of each rectangle (0 inside or on it)."""
+        rx = px - self.cx  # (m, n)
+        ry = py - self.cy
+        lx = rx * self.cos + ry * self.sin  # rectangle frame
+        ly = ry * self.cos - rx * self.sin
+        ex = lx - np.clip(lx, -self.hx, self.hx)  # point minus closest point (local)
+        ey = ly - np.clip(ly, -self.hy, self.hy)
+        dist: FloatArray = np.hypot(ex, ey)
+        off_x: FloatArray = ey * self.sin - ex * self.cos  # closest point minus point (world)
+        off_y: FloatArray = -(ex * self.sin + ey * self.cos)
+        return dist, off_x, off_y
+
+
+class _Polygons:
+    """General convex footprints padded to a common vertex count ``K``; arrays ``(K, m, 1)``.
 
     A polygon with fewer than ``K`` vertices repeats its last vertex; the extra edges have
-    zero length, which changes neither the distance, the inside test nor the edge crossings.
+    zero length, which changes neither the distance nor the inside test.
     """
 
     def __init__(self, footprints: list[FloatArray]) -> None:
@@ -108,7 +155,7 @@ class _Footprints:
             k = poly.shape[0]
             verts[:k, j] = poly
             verts[k:, j] = poly[-1]
-        self.vx = verts[:, :, 0:1]  # (K, m, 1) m
+        self.vx = verts[:, :, 0:1]
         self.vy = verts[:, :, 1:2]
         self.ex = np.roll(self.vx, -1, axis=0) - self.vx  # edge vectors (m)
         self.ey = np.roll(self.vy, -1, axis=0) - self.vy
@@ -117,101 +164,98 @@ class _Footprints:
         # Only polygons with an interior (>= 3 vertices) contain points.
         self.solid = np.array([p.shape[0] >= 3 for p in footprints])[:, None]  # (m, 1)
 
+    def distances(
+        self, px: FloatArray, py: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Distances ``(m, n)`` (m) and offsets ``(m, n)`` (m) from each point to the closest
+        point of each polygon (0 inside or on it, as ``point_polygon_distance``)."""
+        rx = px - self.vx  # (K, m, n): point relative to each edge start
+        ry = py - self.vy
+        t = np.clip((rx * self.ex + ry * self.ey) * self.inv_len2, 0.0, 1.0)
+        dx = rx - t * self.ex  # point minus the closest point of the edge
+        dy = ry - t * self.ey
+        d2 = dx * dx + dy * dy
+        inside = np.all(self.ex * ry - self.ey * rx >= -GEOMETRY_EPS, axis=0) & self.solid
+        k_best = np.argmin(d2, axis=0)[None]  # (1, m, n)
+        dist: FloatArray = np.where(inside, 0.0, np.sqrt(np.take_along_axis(d2, k_best, 0)[0]))
+        off_x: FloatArray = np.where(inside, 0.0, -np.take_along_axis(dx, k_best, 0)[0])
+        off_y: FloatArray = np.where(inside, 0.0, -np.take_along_axis(dy, k_best, 0)[0])
+        return dist, off_x, off_y
 
-def _distances(
-    fp: _Footprints, px: FloatArray, py: FloatArray
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Footprint distances and the offset to the closest point of the closest footprint.
 
-    Parameters
-    ----------
-    fp : _Footprints
-        The padded footprints (``m`` of them).
-    px, py : ndarray
-        ``(n,)`` point coordinates (m).
+# --- corridor width (L3) ------------------------------------------------------------------
 
-    Returns
-    -------
-    dist : ndarray
-        ``(m, n)`` distance (m) from each point to each footprint (0 inside or on it).
-    off_x, off_y : ndarray
-        ``(n,)`` vector (m) from each point to the closest point of its closest footprint
-        (first in scene order on ties); 0 inside.
+
+class _Zonogons:
+    """Footprints as zonogons ``c + sum_i [-1, 1] g_i`` (``g_i``: projected half-axes).
+
+    Arrays: centre ``(m, 1)``; generators and per-axis data ``(G, m, 1)`` with ``G`` = 2
+    when every obstacle is yaw-only (rectangles), else 3. The normal of each non-zero
+    generator is an edge normal of the footprint; zero generators are padding and are
+    ignored (their thresholds come out NaN and ``fmax`` skips them).
     """
-    rx = px - fp.vx  # (K, m, n): point relative to each edge start
-    ry = py - fp.vy
-    t = rx * fp.ex
-    t += ry * fp.ey
-    t *= fp.inv_len2
-    np.clip(t, 0.0, 1.0, out=t)
-    dx = rx - t * fp.ex  # point minus closest point of the edge
-    dy = ry - t * fp.ey
-    d2 = dx * dx
-    d2 += dy * dy
-    cross = fp.ex * ry
-    cross -= fp.ey * rx
-    inside = np.all(cross >= -GEOMETRY_EPS, axis=0) & fp.solid  # (m, n)
-    dist: FloatArray = np.where(inside, 0.0, np.sqrt(d2.min(axis=0)))
 
-    cols = np.arange(px.shape[0])
-    j_best = np.argmin(dist, axis=0)  # (n,)
-    k_best = np.argmin(d2[:, j_best, cols], axis=0)
-    on = ~inside[j_best, cols]
-    off_x: FloatArray = np.where(on, -dx[k_best, j_best, cols], 0.0)
-    off_y: FloatArray = np.where(on, -dy[k_best, j_best, cols], 0.0)
-    return dist, off_x, off_y
+    def __init__(self, obstacles: list[Obstacle]) -> None:
+        gens: list[FloatArray] = []
+        for o in obstacles:
+            half_axes = o.rotation() * (np.asarray(o.size, dtype=np.float64) / 2.0)  # columns
+            g = half_axes[:2].T  # (3, 2) plan-view projections of the half-axis vectors
+            if o.is_yaw_only():
+                g = g[:2]  # the vertical axis projects to (almost) nothing
+            gens.append(g)
+        n_gen = max(g.shape[0] for g in gens)
+        gen = np.zeros((n_gen, len(obstacles), 2), dtype=np.float64)
+        for j, g in enumerate(gens):
+            gen[: g.shape[0], j] = g
+        norm = np.hypot(gen[..., 0], gen[..., 1])  # (G, m)
+        gen[norm < _MIN_GENERATOR_M] = 0.0
+        norm = np.where(norm < _MIN_GENERATOR_M, 0.0, norm)
+        centre = np.array([o.center[:2] for o in obstacles], dtype=np.float64)  # (m, 2)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            unit_normal = np.stack([-gen[..., 1], gen[..., 0]], axis=-1) / norm[..., None]
+            # Projection of each footprint on each of its edge normals: centre +- radius.
+            mid = np.einsum("gmd,md->gm", unit_normal, centre)
+            radius = np.abs(np.einsum("gmd,hmd->ghm", unit_normal, gen)).sum(axis=1)
+        self.cx = centre[:, 0:1]
+        self.cy = centre[:, 1:2]
+        self.gx = gen[..., 0:1]
+        self.gy = gen[..., 1:2]
+        self.norm = norm[..., None]
+        self.neg_inv_norm = np.divide(
+            -1.0, self.norm, out=np.zeros_like(self.norm), where=self.norm > 0.0
+        )
+        self.pmin = np.where(norm > 0.0, mid - radius, -np.inf)[..., None]
+        self.pmax = np.where(norm > 0.0, mid + radius, np.inf)[..., None]
+
+    def half_widths(self, ux: FloatArray, uy: FloatArray, length: FloatArray) -> FloatArray:
+        """Largest free half-width (m) of the corridor from each point to the target, per
+        footprint: ``(m, n)``, ``>= 0``, ``inf`` where the footprint misses the slab.
+
+        The segment runs from the target (origin) to ``length * u``; ``n = (-uy, ux)``.
+        """
+        gu = self.gx * ux + self.gy * uy  # (G, m, n): g . u
+        gn = self.gy * ux - self.gx * uy  # g . n
+        agu = np.abs(gu)
+        # Axis u (along the segment): separated for every h iff the footprint misses the
+        # slab 0 <= s <= length.
+        s_mid = self.cx * ux + self.cy * uy  # (m, n)
+        s_rad = agu.sum(axis=0)
+        miss = (s_mid + s_rad < 0.0) | (s_mid - s_rad > length)
+        # Axis n (across the segment): separated iff h < |v_mid| - v_rad.
+        v_mid = self.cy * ux - self.cx * uy
+        thr = np.abs(v_mid) - np.abs(gn).sum(axis=0)
+        # Edge normal e = perp(g)/|g|: the corridor projects to [min(0, a), max(0, a)] +- h c
+        # with a = e . p = -length (g . n)/|g| and c = |e . n| = |g . u|/|g|.
+        a = gn * (length * self.neg_inv_norm)
+        gap = np.maximum(self.pmin - np.maximum(a, 0.0), np.minimum(a, 0.0) - self.pmax)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            thr_e = gap * self.norm / agu  # +-inf where c = 0, NaN for 0/0 and padding
+        thr = np.fmax(thr, np.fmax.reduce(thr_e, axis=0))
+        half: FloatArray = np.where(miss, np.inf, np.maximum(thr, 0.0))
+        return half
 
 
-def _corridor_half_widths(
-    fp: _Footprints, ux: FloatArray, uy: FloatArray, length: FloatArray
-) -> FloatArray:
-    """Largest half-width (m) of the corridor from each point to the target left by each footprint.
-
-    The segment runs from the target (origin) to ``length * (ux, uy)``. In its frame
-    (``s = q . u`` along it from the target, ``v = q x u`` perpendicular), the part of a convex
-    polygon inside the slab ``0 <= s <= length`` is convex, so its minimum ``|v|`` is attained
-    at one of its vertices: the polygon's vertices inside the slab and the crossings of its
-    edges with the lines ``s = 0`` and ``s = length``. If those candidates have both signs of
-    ``v`` (or a zero), the clipped part meets the segment and the half-width is 0.
-
-    Parameters
-    ----------
-    fp : _Footprints
-        The padded footprints (``m`` of them).
-    ux, uy : ndarray
-        ``(n,)`` unit vectors from the target towards the points.
-    length : ndarray
-        ``(n,)`` segment lengths (m).
-
-    Returns
-    -------
-    ndarray
-        ``(m, n)`` half-widths (m): ``>= 0``, ``inf`` where the footprint misses the slab.
-    """
-    s = fp.vx * ux  # (K, m, n)
-    s += fp.vy * uy
-    v = fp.vx * uy
-    v -= fp.vy * ux
-    s_next = np.roll(s, -1, axis=0)
-    v_next = np.roll(v, -1, axis=0)
-    ds = s_next - s
-    with np.errstate(divide="ignore", invalid="ignore"):
-        slope = (v_next - v) / ds  # dv/ds along each edge; only used where ds != 0
-
-    in_slab = (s >= 0.0) & (s <= length)
-    cand = np.where(in_slab, v, np.nan)
-    lo: FloatArray = np.fmin.reduce(cand, axis=0)  # NaN when there is no candidate
-    hi: FloatArray = np.fmax.reduce(cand, axis=0)
-    for s_rel, s_rel_next in ((s, s_next), (s - length, s_next - length)):
-        crosses = s_rel * s_rel_next < 0.0  # strict, so ds != 0
-        cand = np.where(crosses, v - s_rel * slope, np.nan)
-        lo = np.fmin(lo, np.fmin.reduce(cand, axis=0))
-        hi = np.fmax(hi, np.fmax.reduce(cand, axis=0))
-
-    half: FloatArray = np.where(
-        lo > 0.0, lo, np.where(hi < 0.0, -hi, np.where(np.isnan(lo), np.inf, 0.0))
-    )
-    return half
+# --- features -----------------------------------------------------------------------------
 
 
 def compute_features(
@@ -237,7 +281,8 @@ def compute_features(
     Raises
     ------
     ValueError
-        If ``points`` is not a finite ``(N, 2)`` array or ``ff_n_closest < 1``.
+        If ``points`` is not a finite ``(N, 2)`` array or ``ff_n_closest`` is not a positive
+        int.
     """
     if ff_n_closest is not None and (
         isinstance(ff_n_closest, bool) or not isinstance(ff_n_closest, int) or ff_n_closest < 1
@@ -250,46 +295,59 @@ def compute_features(
     py = np.ascontiguousarray(pts[:, 1])
     l2 = np.hypot(px, py)
     out[:, 1] = l2
-    footprints = obstacle_footprints(scene)
-    if not footprints or n_pts == 0:
+    obstacles = list(scene.obstacles)
+    if not obstacles or n_pts == 0:
         out[:, 0] = L1_CAP_M
         out[:, 2] = THETA_NO_OBSTACLE
         out[:, 3] = L3_CAP_M
         out[:, 4] = 0.0
         return out
 
-    fp = _Footprints(footprints)
+    m = len(obstacles)
+    rect_idx = [j for j, o in enumerate(obstacles) if o.is_yaw_only()]
+    poly_idx = [j for j, o in enumerate(obstacles) if not o.is_yaw_only()]
+    groups: list[tuple[list[int], _Rects | _Polygons]] = []
+    if rect_idx:
+        groups.append((rect_idx, _Rects([obstacles[j] for j in rect_idx])))
+    if poly_idx:
+        groups.append((poly_idx, _Polygons([obstacles[j].footprint() for j in poly_idx])))
+    zonogons = _Zonogons(obstacles)
+
     at_target = l2 == 0.0
     safe_l2 = np.where(at_target, 1.0, l2)
     ux = px / safe_l2  # unit vector from the target towards the point
     uy = py / safe_l2
-    m = len(footprints)
     dist = np.empty((m, n_pts), dtype=np.float64)
-    off_x = np.empty(n_pts, dtype=np.float64)
-    off_y = np.empty(n_pts, dtype=np.float64)
-    half = np.empty((m, n_pts), dtype=np.float64)
-    for lo in range(0, n_pts, _CHUNK_POINTS):  # chunks keep the (K, m, n) arrays in cache
-        sl = slice(lo, lo + _CHUNK_POINTS)
-        dist[:, sl], off_x[sl], off_y[sl] = _distances(fp, px[sl], py[sl])
-        half[:, sl] = _corridor_half_widths(fp, ux[sl], uy[sl], l2[sl])
-    best_d = dist.min(axis=0)
+    off_x = np.empty((m, n_pts), dtype=np.float64)
+    off_y = np.empty((m, n_pts), dtype=np.float64)
+    half = np.empty(n_pts, dtype=np.float64)
+    for start in range(0, n_pts, _CHUNK_POINTS):
+        sl = slice(start, start + _CHUNK_POINTS)
+        for idx, group in groups:
+            dist[idx, sl], off_x[idx, sl], off_y[idx, sl] = group.distances(px[sl], py[sl])
+        half[sl] = zonogons.half_widths(ux[sl], uy[sl], l2[sl]).min(axis=0)
 
-    # L1
+    # L1 (argmin takes the first of equal distances: scene order)
+    cols = np.arange(n_pts)
+    best = np.argmin(dist, axis=0)
+    best_d = dist[best, cols]
     out[:, 0] = np.minimum(best_d, L1_CAP_M)
 
     # theta = atan2(|a x b|, a . b), a = offset to the closest point, b = -p (to the target)
-    theta = np.arctan2(np.abs(off_y * px - off_x * py), -(off_x * px + off_y * py))
+    ax = off_x[best, cols]
+    ay = off_y[best, cols]
+    theta = np.arctan2(np.abs(ay * px - ax * py), -(ax * px + ay * py))
     out[:, 2] = np.where((best_d == 0.0) | at_target, 0.0, theta)
 
     # L3
-    out[:, 3] = np.minimum(2.0 * half.min(axis=0), L3_CAP_M)
+    out[:, 3] = np.minimum(2.0 * half, L3_CAP_M)
     if np.any(at_target):
         origin = np.zeros((1, 2))
-        clear = min(float(point_polygon_distance(origin, p)[0]) for p in footprints)
+        clear = min(float(point_polygon_distance(origin, o.footprint())[0]) for o in obstacles)
         out[at_target, 3] = min(2.0 * clear, L3_CAP_M)
 
     # FF (eq. 5)
-    volumes = np.array([o.volume() for o in scene.obstacles], dtype=np.float64)[:, None]
+    volumes = np.array([o.volume() for o in obstacles], dtype=np.float64)[:, None]  # m^3
     weight = volumes / np.maximum(dist, FF_DISTANCE_FLOOR_M) ** 2  # (m, N) m
     if ff_n_closest is not None and ff_n_closest < m:
         order = np.argsort(dist, axis=0, kind="stable")[:ff_n_closest]

@@ -143,3 +143,77 @@ def plot_label(data: dict[str, Any], out: Path, *, title: str | None = None) -> 
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_bytes(png)
+
+
+def render_comparison(label: Any, est: Any, *, title: str | None = None) -> bytes:
+    """Exact vs estimated heatmaps and the error types, side by side (paper Figs. 4, 5).
+
+    ``label`` is a :class:`ers.exact.LabelResult`; ``est`` the (ny, nx) estimate.
+    Error panel: dots where both are positive, triangles for Type 2 (act > 0, est = 0),
+    squares for Type 3 (act = 0, est > 0).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    act = np.asarray(label.ers, dtype=np.float64)
+    est = np.asarray(est, dtype=np.float64)
+    x = np.asarray(label.x)
+    y = np.asarray(label.y)
+    dx = x[1] - x[0] if len(x) > 1 else 1.0
+    dy = y[1] - y[0] if len(y) > 1 else 1.0
+    extent = (x[0] - dx / 2, x[-1] + dx / 2, y[0] - dy / 2, y[-1] + dy / 2)
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.8), dpi=90)
+    try:
+        for ax, val, name in ((axes[0], act, "exact ERS"), (axes[1], est, "estimated ERS")):
+            im = ax.imshow(
+                val,
+                origin="lower",
+                extent=extent,
+                cmap="jet",
+                vmin=0,
+                vmax=1,
+                interpolation="nearest",
+            )
+            draw_scene(ax, label.scene)
+            ax.set_title(name)
+            ax.set_xlabel("x (m)")
+            ax.set_ylabel("y (m)")
+            fig.colorbar(im, ax=ax, label="ERS", fraction=0.046)
+        ax = axes[2]
+        xx, yy = np.meshgrid(x, y)
+        both = (act > 0) & (est > 0)
+        t2 = (act > 0) & (est == 0)
+        t3 = (act == 0) & (est > 0)
+        ax.scatter(xx[both], yy[both], s=8, c="black", label="both > 0")
+        ax.scatter(
+            xx[t2],
+            yy[t2],
+            s=40,
+            marker="^",
+            facecolors="none",
+            edgecolors="tab:blue",
+            label="Type 2 (act > 0, est = 0)",
+        )
+        ax.scatter(
+            xx[t3],
+            yy[t3],
+            s=40,
+            marker="s",
+            facecolors="none",
+            edgecolors="tab:red",
+            label="Type 3 (act = 0, est > 0)",
+        )
+        draw_scene(ax, label.scene)
+        ax.set_xlim(extent[0], extent[1])
+        ax.set_ylim(extent[2], extent[3])
+        ax.set_aspect("equal")
+        ax.set_title("error types")
+        ax.legend(loc="upper right", fontsize=7)
+        fig.suptitle(title or f"{len(label.scene.obstacles)} obstacles")
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", bbox_inches="tight")
+        return buf.getvalue()
+    finally:
+        plt.close(fig)

@@ -1,0 +1,47 @@
+"""One estimate as a JSON document: the shape shared by ``ers estimate`` and the service.
+
+Keys: ``x`` (nx cell centres, m), ``y`` (ny), ``ers`` and ``std`` (ny rows of nx values),
+``best`` ({x, y, ers} of the recommended base position, null when nothing is reachable),
+``candidates`` (top-k, best first), ``model_version``, ``elapsed_ms``, ``warnings``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from ers.estimator import ErsEstimator
+from ers.placement import recommend
+from ers.scene import Grid, Scene
+
+DEFAULT_TOP_K = 5
+
+
+def estimate_document(
+    estimator: ErsEstimator,
+    scene: Scene,
+    *,
+    grid: Grid | None = None,
+    top_k: int = DEFAULT_TOP_K,
+    current_xy: Sequence[float] | None = None,
+    model_version: str | None = None,
+) -> dict[str, Any]:
+    t0 = time.perf_counter()
+    est = estimator.estimate(scene, grid)
+    cands = recommend(est.x, est.y, est.ers, est.std, top_k=top_k, current_xy=current_xy)
+    best = None if not cands else {"x": cands[0].x, "y": cands[0].y, "ers": cands[0].ers}
+    elapsed = 1e3 * (time.perf_counter() - t0)
+    return {
+        "x": est.x,
+        "y": est.y,
+        "ers": np.round(est.ers, 6).tolist(),
+        "std": np.round(est.std, 6).tolist(),
+        "best": best,
+        "candidates": [c.to_json() for c in cands],
+        "model_version": model_version,
+        "elapsed_ms": round(elapsed, 3),
+        "warnings": est.warnings,
+    }

@@ -1,0 +1,208 @@
+"""Accuracy of the estimator on held-out exactly labelled scenes (DESIGN section 5).
+
+P = cells where ERS_est > 0 or ERS_act > 0; ARE = mean |est - act| over P per scene,
+averaged per obstacle count (the paper's Table I). Type 2: act > 0 and est = 0. Type 3:
+act = 0 and est > 0 (the dangerous one), both as fractions of P summed over scenes. Pose
+success: ERS_act > 0 at the recommended pose; regret: max ERS_act - ERS_act there.
+The baseline is the obstacle-free map masked by the table and base feasibility (what
+inverse-reachability tools give), evaluated the same way in the same run.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from ers.estimator import ErsEstimator, FreeMap
+from ers.exact import LabelResult
+from ers.masks import zero_cells
+from ers.placement import recommend
+
+FloatArray = npt.NDArray[np.float64]
+
+#: The paper's Table I: ARE per obstacle count (700 test scenes).
+PAPER_ARE = {
+    1: 0.0276,
+    2: 0.0343,
+    3: 0.0395,
+    4: 0.0435,
+    5: 0.0471,
+    6: 0.0507,
+    7: 0.0544,
+    8: 0.0571,
+    9: 0.0602,
+}
+PAPER_MEAN_ARE = 0.0458
+
+
+@dataclass
+class SceneScore:
+    obstacles: int
+    are: float
+    p_cells: int
+    type2: int
+    type3: int
+    pose_ok: bool
+    regret: float
+
+
+def score_scene(est: FloatArray, std: FloatArray, label: LabelResult) -> SceneScore:
+    act = np.asarray(label.ers, dtype=np.float64)
+    p = (est > 0) | (act > 0)
+    are = float(np.abs(est - act)[p].mean()) if p.any() else 0.0
+    cands = recommend(label.x, label.y, est, std, top_k=1)
+    got = float(act[cands[0].row, cands[0].col]) if cands else 0.0
+    return SceneScore(
+        obstacles=len(label.scene.obstacles),
+        are=are,
+        p_cells=int(p.sum()),
+        type2=int(((act > 0) & (est == 0)).sum()),
+        type3=int(((act == 0) & (est > 0)).sum()),
+        pose_ok=got > 0,
+        regret=float(act.max() - got),
+    )
+
+
+def baseline_estimate(free: FreeMap, label: LabelResult) -> tuple[FloatArray, FloatArray]:
+    """Obstacle-free ERS at the label's cells, masked; zero spread."""
+    pts = label.scene.grid.points().reshape(-1, 2)
+    val = np.where(zero_cells(label.scene, pts), 0.0, free.at(pts))
+    shape = (label.scene.grid.ny, label.scene.grid.nx)
+    return val.reshape(shape), np.zeros(shape)
+
+
+def summarise(scores: Sequence[SceneScore]) -> dict[str, Any]:
+    by: dict[int, list[float]] = {}
+    for s in scores:
+        by.setdefault(s.obstacles, []).append(s.are)
+    p_total = sum(s.p_cells for s in scores)
+    return {
+        "scenes": len(scores),
+        "mean_are": float(statistics.fmean(s.are for s in scores)) if scores else 0.0,
+        "are_by_obstacles": {str(n): float(statistics.fmean(v)) for n, v in sorted(by.items())},
+        "scenes_by_obstacles": {str(n): len(v) for n, v in sorted(by.items())},
+        "type2_rate": sum(s.type2 for s in scores) / p_total if p_total else 0.0,
+        "type3_rate": sum(s.type3 for s in scores) / p_total if p_total else 0.0,
+        "pose_success": sum(s.pose_ok for s in scores) / len(scores) if scores else 0.0,
+        "mean_regret": float(statistics.fmean(s.regret for s in scores)) if scores else 0.0,
+    }
+
+
+def evaluate(
+    estimator: ErsEstimator,
+    labels: Sequence[LabelResult],
+    *,
+    progress: Callable[[int, int], None] | None = None,
+) -> dict[str, Any]:
+    """Metrics of the estimator and of the obstacle-free baseline on ``labels``."""
+    free = estimator.free_map_
+    ours: list[SceneScore] = []
+    base: list[SceneScore] = []
+    for i, label in enumerate(labels):
+        e = estimator.estimate(label.scene)
+        ours.append(score_scene(e.ers, e.std, label))
+        if free is not None:
+            b, bs = baseline_estimate(free, label)
+            base.append(score_scene(b, bs, label))
+        if progress:
+            progress(i + 1, len(labels))
+    result = summarise(ours)
+    result["baseline"] = summarise(base) if base else None
+    result["per_scene"] = [s.__dict__ for s in ours]
+    return result
+
+
+def not_worse(new: dict[str, Any], old: dict[str, Any] | None, tolerance: float = 1e-9) -> bool:
+    """Retraining gate: the new model's mean ARE and Type 3 rate are not worse."""
+    if not old:
+        return True
+    return bool(
+        new["mean_are"] <= old["mean_are"] + tolerance
+        and new["type3_rate"] <= old["type3_rate"] + tolerance
+    )
+
+
+def markdown_table(metrics: dict[str, Any]) -> str:
+    """The paper's Table I on our data, with the baseline, and the other rates."""
+    base = metrics.get("baseline") or {}
+    lines = [
+        "| obstacles | scenes | ARE (ours) | ARE (paper) | ARE (obstacle-free baseline) |",
+        "|---:|---:|---:|---:|---:|",
+    ]
+    for n_str, are in metrics["are_by_obstacles"].items():
+        n = int(n_str)
+        b = base.get("are_by_obstacles", {}).get(n_str)
+        lines.append(
+            f"| {n} | {metrics['scenes_by_obstacles'][n_str]} | {are:.4f} | "
+            f"{PAPER_ARE.get(n, float('nan')):.4f} | {'' if b is None else f'{b:.4f}'} |"
+        )
+    b_mean = base.get("mean_are")
+    lines.append(
+        f"| mean | {metrics['scenes']} | **{metrics['mean_are']:.4f}** | {PAPER_MEAN_ARE:.4f} | "
+        f"{'' if b_mean is None else f'{b_mean:.4f}'} |"
+    )
+    lines += [
+        "",
+        "| metric | ours | baseline |",
+        "|---|---:|---:|",
+    ]
+    for key, name in [
+        ("type2_rate", "Type 2 cells (act > 0, est = 0) / P"),
+        ("type3_rate", "Type 3 cells (act = 0, est > 0) / P"),
+        ("pose_success", "recommended pose has ERS_act > 0"),
+        ("mean_regret", "mean regret (max ERS_act - ERS_act at the pose)"),
+    ]:
+        b = base.get(key)
+        lines.append(f"| {name} | {metrics[key]:.4f} | {'' if b is None else f'{b:.4f}'} |")
+    return "\n".join(lines) + "\n"
+
+
+def write_report(
+    metrics: dict[str, Any],
+    out_dir: Path,
+    *,
+    estimator: ErsEstimator | None = None,
+    labels: Sequence[LabelResult] = (),
+    header: str = "",
+    n_pictures: int = 3,
+) -> list[Path]:
+    """report.md, metrics.json and pictures (exact vs estimate; error types)."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    md = out_dir / "report.md"
+    md.write_text(f"# ERS estimator evaluation\n\n{header}\n\n{markdown_table(metrics)}")
+    written.append(md)
+    js = out_dir / "metrics.json"
+    js.write_text(json.dumps(metrics, indent=1, allow_nan=False))
+    written.append(js)
+    if estimator is not None and labels:
+        from ers.plot import render_comparison
+
+        picks = _pick_scenes(labels, n_pictures)
+        for label in picks:
+            e = estimator.estimate(label.scene)
+            n = len(label.scene.obstacles)
+            path = out_dir / f"compare-{n}-obstacles-seed-{_seed_of(label)}.png"
+            path.write_bytes(render_comparison(label, e.ers))
+            written.append(path)
+    return written
+
+
+def _seed_of(label: LabelResult) -> str:
+    return str(label.provenance.get("scene_seed", label.scene.digest()[:8]))
+
+
+def _pick_scenes(labels: Sequence[LabelResult], n: int) -> list[LabelResult]:
+    by_count = sorted(labels, key=lambda lab: len(lab.scene.obstacles))
+    if len(by_count) <= n:
+        return list(by_count)
+    idx = np.linspace(0, len(by_count) - 1, n).round().astype(int)
+    return [by_count[i] for i in idx]
