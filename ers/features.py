@@ -80,7 +80,8 @@ L3_CAP_M = 1.0
 FF_DISTANCE_FLOOR_M = 0.05
 
 _N_FEATURES = len(BASE_FEATURES)
-_CHUNK_POINTS = 2048  # points per vectorised block (keeps the temporaries in cache)
+_CHUNK_BYTES = 96 * 1024  # bytes, target size of one (G, m, n) temporary in a block
+_MIN_CHUNK_POINTS = 256  # points, smallest block (bounds the per-block Python overhead)
 _MIN_GENERATOR_M = 1e-12  # m, shorter projected half-axes are treated as zero
 
 
@@ -135,7 +136,7 @@ class _Rects:
         ly = ry * self.cos - rx * self.sin
         ex = lx - np.clip(lx, -self.hx, self.hx)  # point minus closest point (local)
         ey = ly - np.clip(ly, -self.hy, self.hy)
-        dist: FloatArray = np.hypot(ex, ey)
+        dist: FloatArray = np.sqrt(ex * ex + ey * ey)  # (np.hypot is much slower)
         off_x: FloatArray = ey * self.sin - ex * self.cos  # closest point minus point (world)
         off_y: FloatArray = -(ex * self.sin + ey * self.cos)
         return dist, off_x, off_y
@@ -204,6 +205,7 @@ class _Zonogons:
                 g = g[:2]  # the vertical axis projects to (almost) nothing
             gens.append(g)
         n_gen = max(g.shape[0] for g in gens)
+        self.n_gen = n_gen
         gen = np.zeros((n_gen, len(obstacles), 2), dtype=np.float64)
         for j, g in enumerate(gens):
             gen[: g.shape[0], j] = g
@@ -293,7 +295,7 @@ def compute_features(
     out = np.empty((n_pts, _N_FEATURES), dtype=np.float64)
     px = np.ascontiguousarray(pts[:, 0])
     py = np.ascontiguousarray(pts[:, 1])
-    l2 = np.hypot(px, py)
+    l2 = np.sqrt(px * px + py * py)
     out[:, 1] = l2
     obstacles = list(scene.obstacles)
     if not obstacles or n_pts == 0:
@@ -321,8 +323,11 @@ def compute_features(
     off_x = np.empty((m, n_pts), dtype=np.float64)
     off_y = np.empty((m, n_pts), dtype=np.float64)
     half = np.empty(n_pts, dtype=np.float64)
-    for start in range(0, n_pts, _CHUNK_POINTS):
-        sl = slice(start, start + _CHUNK_POINTS)
+    # Blocks of points small enough that the temporaries stay in cache and are recycled by
+    # the allocator (large arrays are mmap'ed afresh, and their page faults dominate).
+    chunk = max(_MIN_CHUNK_POINTS, _CHUNK_BYTES // (8 * zonogons.n_gen * m))
+    for start in range(0, n_pts, chunk):
+        sl = slice(start, start + chunk)
         for idx, group in groups:
             dist[idx, sl], off_x[idx, sl], off_y[idx, sl] = group.distances(px[sl], py[sl])
         half[sl] = zonogons.half_widths(ux[sl], uy[sl], l2[sl]).min(axis=0)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from ers.cli import main
+from ers_cli.main import main
 from ers.scene import load_scene
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

@@ -7,6 +7,8 @@ bad input; no stack trace is printed for an error the user can fix.
 from __future__ import annotations
 
 import argparse
+import math
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -202,6 +204,153 @@ def cmd_dataset_generate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _data_dir() -> Path:
+    return Path(os.environ.get("ERS_DATA_DIR", "data"))
+
+
+def _store(args: argparse.Namespace) -> Any:
+    from model_store import ModelStore
+
+    root = Path(args.store) if getattr(args, "store", None) else _data_dir() / "models"
+    return ModelStore(root)
+
+
+def _datasets_root(path: str) -> Path:
+    """The folder holding ``train/``, ``eval/`` and ``empty/`` for a dataset path."""
+    return Path(path).resolve().parent
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from ers.training import train_and_publish
+
+    store = _store(args)
+    result = train_and_publish(
+        store,
+        [Path(d) for d in args.data],
+        Path(args.eval) if args.eval else None,
+        datasets_root=_datasets_root(args.data[0]),
+        activation=args.activate,
+        seed=args.seed,
+        progress=lambda msg: print(f"... {msg}", file=sys.stderr),
+    )
+    m = result.metrics
+    print(
+        f"published {result.manifest.version}: {result.estimator.n_training_examples_} examples, "
+        f"fit {result.estimator.fit_seconds_:.1f} s, total {result.seconds:.1f} s"
+    )
+    if m:
+        print(
+            f"eval: mean ARE {m['mean_are']:.4f}, Type 3 {m['type3_rate']:.4f}, "
+            f"pose success {m['pose_success']:.3f}"
+        )
+    print(f"{'activated' if result.activated else 'not activated'}: {result.reason}")
+    return 0
+
+
+def _load_estimator(args: argparse.Namespace) -> tuple[Any, str]:
+    from ers.estimator import ErsEstimator
+    from model_store import VersionNotFound
+
+    store = _store(args)
+    try:
+        data, manifest = store.load_artifact(args.model)
+    except VersionNotFound as exc:
+        raise ErsError(f"{exc}; train one with `ers train --data datasets/train`") from None
+    return ErsEstimator.from_verified_bytes(data), manifest.version
+
+
+def cmd_estimate(args: argparse.Namespace) -> int:
+    from ers.estimation import estimate_document
+    from ers.plot import render
+    from ers.scene import load_scene
+
+    scene = _scene_with_grid(load_scene(Path(args.scene)), args)
+    est, version = _load_estimator(args)
+    current = None
+    if args.current is not None:
+        current = args.current
+    doc = estimate_document(est, scene, top_k=args.top_k, current_xy=current, model_version=version)
+    _write_json(Path(args.out), doc)
+    if args.png:
+        png = render({**doc, "scene": scene.to_json_dict()}, title=f"Estimated ERS ({version})")
+        Path(args.png).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.png).write_bytes(png)
+    best = doc["best"]
+    where = (
+        "nothing reachable"
+        if best is None
+        else (
+            f"recommended base x={best['x']:.3f} m, y={best['y']:.3f} m, "
+            f"estimated ERS {best['ers']:.3f}"
+        )
+    )
+    print(
+        f"wrote {args.out}{' and ' + args.png if args.png else ''}: {where} "
+        f"({doc['elapsed_ms']:.1f} ms, model {version})"
+    )
+    for w in doc["warnings"]:
+        print(f"warning: {w}", file=sys.stderr)
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from ers.dataset import load_dataset
+    from ers.evaluation import evaluate, markdown_table, write_report
+
+    est, version = _load_estimator(args)
+    labels = load_dataset(Path(args.data))
+    metrics = evaluate(est, labels)
+    metrics["model_version"] = version
+    header = (
+        f"Model `{version}` on `{args.data}` ({len(labels)} scenes). "
+        "Reproduce: `ers evaluate --data " + args.data + " --out " + args.out + "`."
+    )
+    written = write_report(metrics, Path(args.out), estimator=est, labels=labels, header=header)
+    print(markdown_table(metrics))
+    print("wrote " + ", ".join(str(p) for p in written))
+    return 0
+
+
+def cmd_models_list(args: argparse.Namespace) -> int:
+    store = _store(args)
+    active = store.active_version()
+    versions = store.list_versions()
+    if not versions:
+        print("no models yet; train one with `ers train --data datasets/train`")
+    for m in versions:
+        metrics = m.fields.get("metrics") or {}
+        are = metrics.get("mean_are")
+        print(
+            f"{'*' if m.version == active else ' '} {m.version}  {m.created}  "
+            f"scenes {m.fields.get('training_scenes', '?')}  "
+            f"ARE {'-' if are is None else f'{are:.4f}'}"
+        )
+    return 0
+
+
+def cmd_models_activate(args: argparse.Namespace) -> int:
+    store = _store(args)
+    m = store.activate(args.version)
+    print(f"active model is now {m.version}")
+    return 0
+
+
+def cmd_models_rollback(args: argparse.Namespace) -> int:
+    store = _store(args)
+    print(f"rolled back; active model is now {store.rollback()}")
+    return 0
+
+
+def _finite_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value) or abs(value) > 10.0:
+        raise argparse.ArgumentTypeError(f"must be a finite number within 10 m, got {text}")
+    return value
+
+
 def _add_label_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--nx", type=_positive_int(1, 200), help="grid cells along x (default 20)")
     p.add_argument("--ny", type=_positive_int(1, 200), help="grid cells along y (default 20)")
@@ -258,6 +407,55 @@ def build_parser() -> argparse.ArgumentParser:
     gen.add_argument("--processes", type=_positive_int(1, 256), default=None)
     gen.add_argument("--quiet", action="store_true", help="no progress bar")
     gen.set_defaults(func=cmd_dataset_generate)
+
+    store_help = "model store folder (default $ERS_DATA_DIR/models, ERS_DATA_DIR default ./data)"
+    train = sub.add_parser("train", help="train the estimator and publish a model version")
+    train.add_argument("--data", nargs="+", default=["datasets/train"], help="training folders")
+    train.add_argument("--eval", default="datasets/eval", help="held-out folder ('' for none)")
+    train.add_argument(
+        "--activate", choices=["never", "if_not_worse", "always"], default="if_not_worse"
+    )
+    train.add_argument("--seed", type=_positive_int(0, 2**31 - 1), default=0)
+    train.add_argument("--store", default=None, help=store_help)
+    train.set_defaults(func=cmd_train)
+
+    estimate = sub.add_parser("estimate", help="estimated ERS grid and recommended base pose")
+    estimate.add_argument("scene", help="scene JSON file")
+    estimate.add_argument("--out", required=True, help="estimate JSON file to write")
+    estimate.add_argument("--png", default=None, help="also write the heatmap picture")
+    estimate.add_argument("--nx", type=_positive_int(1, 200))
+    estimate.add_argument("--ny", type=_positive_int(1, 200))
+    estimate.add_argument("--top-k", type=_positive_int(1, 100), default=5)
+    estimate.add_argument(
+        "--current",
+        nargs=2,
+        type=_finite_float,
+        metavar=("X", "Y"),
+        help="current wheelchair position (m), breaks ties",
+    )
+    estimate.add_argument("--model", default=None, help="model version (default: active)")
+    estimate.add_argument("--store", default=None, help=store_help)
+    estimate.set_defaults(func=cmd_estimate)
+
+    evaluate = sub.add_parser("evaluate", help="the paper's Table I and error rates")
+    evaluate.add_argument("--data", default="datasets/eval")
+    evaluate.add_argument("--out", default="report")
+    evaluate.add_argument("--model", default=None, help="model version (default: active)")
+    evaluate.add_argument("--store", default=None, help=store_help)
+    evaluate.set_defaults(func=cmd_evaluate)
+
+    models = sub.add_parser("models", help="list, activate, roll back model versions")
+    models_sub = models.add_subparsers(dest="models_command", required=True)
+    ml = models_sub.add_parser("list")
+    ml.add_argument("--store", default=None, help=store_help)
+    ml.set_defaults(func=cmd_models_list)
+    ma = models_sub.add_parser("activate")
+    ma.add_argument("version")
+    ma.add_argument("--store", default=None, help=store_help)
+    ma.set_defaults(func=cmd_models_activate)
+    mr = models_sub.add_parser("rollback")
+    mr.add_argument("--store", default=None, help=store_help)
+    mr.set_defaults(func=cmd_models_rollback)
 
     demo = sub.add_parser("demo", help="label the example scene and draw its heatmap")
     demo.add_argument("--out-dir", default="out", help="folder for scene, label and picture")
