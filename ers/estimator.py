@@ -16,8 +16,10 @@ to 0 (:mod:`ers.masks`).
 from __future__ import annotations
 
 import io
+import os
 import time
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -37,6 +39,8 @@ FloatArray = npt.NDArray[np.float64]
 #: Every feature the estimator knows; a model uses a subset (its ``feature_names``).
 ALL_FEATURES = (*BASE_FEATURES, "free_ers", "open_ers")
 DEFAULT_FEATURES = ALL_FEATURES
+#: Threads that evaluate the trees of one estimate (the machine's cores, at most 4).
+PREDICT_THREADS = max(1, min(4, os.cpu_count() or 1))
 #: Version of the estimator's feature pipeline, recorded in every model's manifest.
 ESTIMATOR_FEATURE_VERSION = f"{FEATURE_SET_VERSION}+free_ers.1+open_ers.1"
 
@@ -210,6 +214,15 @@ class ErsEstimator:
             np.array_equal(c, np.arange(len(self.feature_names))) for c in self._cols
         )
 
+    def _pool(self) -> ThreadPoolExecutor | None:
+        if PREDICT_THREADS <= 1:
+            return None
+        pool: ThreadPoolExecutor | None = getattr(self, "_thread_pool", None)
+        if pool is None:
+            pool = ThreadPoolExecutor(PREDICT_THREADS, thread_name_prefix="ers-trees")
+            self._thread_pool = pool
+        return pool
+
     def _check_fitted(self) -> None:
         if not hasattr(self, "model_"):
             raise ModelError("the estimator is not trained")
@@ -220,11 +233,22 @@ class ErsEstimator:
         self._check_fitted()
         x = np.ascontiguousarray(self._features(scene, points, self.free_map_), dtype=np.float32)
         per_tree = np.empty((len(self._trees), len(x)), dtype=np.float64)
-        for i, tree in enumerate(self._trees):
-            xi = x if self._all_cols else np.ascontiguousarray(x[:, self._cols[i]])
-            per_tree[i] = (
-                tree.predict(xi)[:, 0, 0] if tree.n_outputs > 1 else tree.predict(xi).ravel()
-            )
+
+        def run(lo: int, hi: int) -> None:
+            for i in range(lo, hi):
+                xi = x if self._all_cols else np.ascontiguousarray(x[:, self._cols[i]])
+                per_tree[i] = self._trees[i].predict(xi).reshape(-1)
+
+        n = len(self._trees)
+        pool = self._pool()
+        if pool is None:
+            run(0, n)
+        else:
+            # scikit-learn's tree traversal releases the GIL: split the trees over threads
+            step = -(-n // PREDICT_THREADS)
+            futures = [pool.submit(run, lo, min(n, lo + step)) for lo in range(0, n, step)]
+            for f in futures:
+                f.result()
         mean = np.clip(per_tree.mean(axis=0), 0.0, 1.0)
         std = per_tree.std(axis=0)
         return mean, std

@@ -57,8 +57,18 @@ def base_infeasible(scene: Scene, points: FloatArray) -> BoolArray:
     if z1 >= 0.0 and z0 <= scene.target.height:
         bad |= np.hypot(flat[:, 0], flat[:, 1]) < scene.target.radius + BASE_RADIUS_M
     for ob in scene.obstacles:
-        region = base_blocking_polygon(ob.center, ob.size, ob.rotation(), z0, z1)
-        if region is not None:
+        rot = ob.rotation()
+        region = base_blocking_polygon(ob.center, ob.size, rot, z0, z1)
+        if region is None:
+            continue
+        if abs(rot[2, 0]) <= GEOMETRY_EPS and abs(rot[2, 1]) <= GEOMETRY_EPS:
+            # upright box: distance to its footprint rectangle, in the rectangle's frame
+            c, s = rot[0, 0], rot[1, 0]
+            dx, dy = flat[:, 0] - ob.center[0], flat[:, 1] - ob.center[1]
+            u = np.maximum(np.abs(c * dx + s * dy) - ob.size[0] / 2, 0.0)
+            v = np.maximum(np.abs(-s * dx + c * dy) - ob.size[1] / 2, 0.0)
+            bad |= u * u + v * v < BASE_RADIUS_M * BASE_RADIUS_M
+        else:
             bad |= point_polygon_distance(flat, region) < BASE_RADIUS_M
     return bad.reshape(np.shape(points)[:-1])
 

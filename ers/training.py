@@ -138,6 +138,7 @@ def train_and_publish(
     datasets_root: Path | None = None,
     activation: Activation = "if_not_worse",
     seed: int = 0,
+    n_estimators: int = 200,
     n_jobs: int | None = None,
     extra_labels: Sequence[LabelResult] = (),
     progress: Callable[[str], None] | None = None,
@@ -148,7 +149,12 @@ def train_and_publish(
     say = progress or (lambda _msg: None)
     say("training")
     est, info = train(
-        train_dirs, datasets_root=datasets_root, seed=seed, n_jobs=n_jobs, extra_labels=extra_labels
+        train_dirs,
+        datasets_root=datasets_root,
+        seed=seed,
+        n_estimators=n_estimators,
+        n_jobs=n_jobs,
+        extra_labels=extra_labels,
     )
     metrics = None
     if eval_dir is not None:

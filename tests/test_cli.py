@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from ers_cli.main import main
 from ers.scene import load_scene
+from ers_cli.main import main
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
