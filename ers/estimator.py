@@ -30,6 +30,7 @@ from ers.directions import N_DIRECTIONS
 from ers.errors import ErsError
 from ers.exact import LabelResult
 from ers.features import BASE_FEATURES, FEATURE_SET_VERSION, compute_features
+from ers.goalcheck import GoalSpheres
 from ers.hand import hand_clear_mask
 from ers.masks import zero_cells
 from ers.scene import Grid, Scene, Target
@@ -37,12 +38,14 @@ from ers.scene import Grid, Scene, Target
 FloatArray = npt.NDArray[np.float64]
 
 #: Every feature the estimator knows; a model uses a subset (its ``feature_names``).
-ALL_FEATURES = (*BASE_FEATURES, "free_ers", "open_ers")
+ALL_FEATURES = (*BASE_FEATURES, "free_ers", "open_ers", "goal_ers")
+#: Features computed from the empty-scene map (and its goal spheres).
+MAP_FEATURES = ("free_ers", "open_ers", "goal_ers")
 DEFAULT_FEATURES = ALL_FEATURES
 #: Threads that evaluate the trees of one estimate (the machine's cores, at most 4).
 PREDICT_THREADS = max(1, min(4, os.cpu_count() or 1))
 #: Version of the estimator's feature pipeline, recorded in every model's manifest.
-ESTIMATOR_FEATURE_VERSION = f"{FEATURE_SET_VERSION}+free_ers.1+open_ers.1"
+ESTIMATOR_FEATURE_VERSION = f"{FEATURE_SET_VERSION}+free_ers.1+open_ers.1+goal_ers.1"
 
 
 class ModelError(ErsError):
@@ -60,6 +63,35 @@ class FreeMap:
     normaliser: int
     target: dict[str, float]
     base_z: float
+    spheres: GoalSpheres | None = None
+
+    def _nearest(self, points: FloatArray) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+        fx = np.interp(points[:, 0], self.xs, np.arange(len(self.xs), dtype=np.float64))
+        fy = np.interp(points[:, 1], self.ys, np.arange(len(self.ys), dtype=np.float64))
+        return np.rint(fy).astype(np.int64), np.rint(fx).astype(np.int64)
+
+    def _outside(self, points: FloatArray) -> npt.NDArray[np.bool_]:
+        x, y = points[:, 0], points[:, 1]
+        eps = 1e-9
+        out: npt.NDArray[np.bool_] = (
+            (x < self.xs[0] - eps)
+            | (x > self.xs[-1] + eps)
+            | (y < self.ys[0] - eps)
+            | (y > self.ys[-1] + eps)
+        )
+        return out
+
+    def goal_fraction(self, scene: Scene, points: FloatArray, clear_mask: int) -> FloatArray:
+        """Directions with a stored goal whose arm clears the obstacles (and a clear hand),
+        at the nearest default-grid cell, over the normaliser (the ``goal_ers`` feature)."""
+        if self.spheres is None:
+            raise ModelError("the goal_ers feature needs the goal spheres of the capability cache")
+        open_mask = self.spheres.open_mask(scene, self.mask & clear_mask)
+        iy, ix = self._nearest(points)
+        m = open_mask[iy, ix]
+        bits = (m[:, None] >> np.arange(N_DIRECTIONS)) & 1
+        frac = bits.sum(axis=1) / max(self.normaliser, 1)
+        return np.where(self._outside(points), 0.0, np.minimum(frac, 1.0))
 
     def open_fraction(self, points: FloatArray, clear_mask: int) -> FloatArray:
         """Directions that work at the nearest cell of the empty scene AND leave the hand
@@ -102,8 +134,9 @@ class FreeMap:
         return np.where(outside, 0.0, val)
 
     @classmethod
-    def from_label(cls, label: LabelResult) -> FreeMap:
+    def from_label(cls, label: LabelResult, spheres: GoalSpheres | None = None) -> FreeMap:
         return cls(
+            spheres=spheres,
             xs=np.asarray(label.x, dtype=np.float64),
             ys=np.asarray(label.y, dtype=np.float64),
             ers=np.asarray(label.ers, dtype=np.float64),
@@ -155,15 +188,19 @@ class ErsEstimator:
     def _features(self, scene: Scene, points: FloatArray, free: FreeMap | None) -> FloatArray:
         base = compute_features(scene, points)
         cols = []
+        clear = hand_clear_mask(scene) if {"open_ers", "goal_ers"} & set(self.feature_names) else 0
         for name in self.feature_names:
-            if name in ("free_ers", "open_ers") and free is None:
+            if name in MAP_FEATURES and free is None:
                 raise ModelError(f"the {name} feature needs the empty-scene map")
             if name == "free_ers":
                 assert free is not None
                 cols.append(free.at(points))
             elif name == "open_ers":
                 assert free is not None
-                cols.append(free.open_fraction(points, hand_clear_mask(scene)))
+                cols.append(free.open_fraction(points, clear))
+            elif name == "goal_ers":
+                assert free is not None
+                cols.append(free.goal_fraction(scene, points, clear))
             else:
                 cols.append(base[:, BASE_FEATURES.index(name)])
         return np.stack(cols, axis=1)

@@ -64,6 +64,20 @@ def write_empty_label(datasets_root: Path, processes: int | None = None) -> Path
     return path
 
 
+def free_map(
+    datasets_root: Path | None, *, target: Target | None = None, base_z: float = 0.0
+) -> FreeMap:
+    """The empty-scene map with the goal spheres of the capability cache (computed with
+    the exact labeller's IK and PyBullet when not cached)."""
+    from ers.exact import _load_goals, goals_path
+    from ers.goalcheck import GoalSpheres
+
+    target = target or Target()
+    label = empty_label(datasets_root, target=target, base_z=base_z)
+    goals = _load_goals(str(goals_path(target, base_z, Grid(), PlannerConfig())))
+    return FreeMap.from_label(label, GoalSpheres.from_goals(goals, Grid(), base_z))
+
+
 def library_versions() -> dict[str, str]:
     out = {"python": platform.python_version()}
     for dist in ("numpy", "scikit-learn", "joblib", "ers-placement"):
@@ -103,7 +117,7 @@ def train(
     if not labels:
         raise ErsError("no training scenes")
     versions = {str(lab.provenance.get("labeller_version")) for lab in labels}
-    free = FreeMap.from_label(empty_label(datasets_root))
+    free = free_map(datasets_root)
     est = ErsEstimator(
         n_estimators=n_estimators, feature_names=feature_names, random_state=seed, n_jobs=n_jobs
     )
