@@ -14,6 +14,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ers.errors import ErsError
 
 EXAMPLE_SCENE: dict[str, Any] = {
@@ -149,25 +151,64 @@ def cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
+def ensure_model(store: Any, datasets: Path) -> str:
+    """The active model version; trains one from the committed datasets if there is none."""
+    from ers.training import train_and_publish
+
+    current = store.active_version()
+    if current is not None:
+        return str(current)
+    print(f"no model yet: training one from {datasets / 'train'} (once, about a minute)")
+    eval_dir = datasets / "eval"
+    result = train_and_publish(
+        store,
+        [datasets / "train"],
+        eval_dir if eval_dir.is_dir() else None,
+        datasets_root=datasets,
+        activation="always",
+        progress=lambda msg: print(f"... {msg}", file=sys.stderr),
+    )
+    print(f"trained {result.manifest.version} in {result.seconds:.0f} s")
+    return str(result.manifest.version)
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
-    """The README's main job: label the example scene and draw its heatmap."""
-    from ers.plot import plot_label
+    """The README's main job: a trained model, and the estimate of the example scene.
+
+    With --exact it also labels the example scene exactly and draws both heatmaps."""
+    from ers.estimation import estimate_document
+    from ers.estimator import ErsEstimator
+    from ers.plot import plot_label, render, render_comparison
     from ers.scene import parse_scene
 
     out = Path(args.out_dir)
     scene = _scene_with_grid(parse_scene(EXAMPLE_SCENE), args)
     _write_json(out / "scene.json", scene.to_json_dict())
-    result = run_label(scene, args)
-    _write_json(out / "label.json", result.to_json())
-    plot_label(result.to_json(), out / "heatmap.png", title="Example scene: exact ERS")
-    best = result.best_cell()
-    print(f"labelled the example scene in {result.provenance['seconds']:.1f} s")
+    store = _store(args)
+    version = ensure_model(store, Path(args.datasets))
+    data, manifest = store.load_artifact(version)
+    est = ErsEstimator.from_verified_bytes(data)
+    doc = estimate_document(est, scene, model_version=manifest.version)
+    _write_json(out / "estimate.json", doc)
+    (out / "estimate.png").write_bytes(
+        render({**doc, "scene": scene.to_json_dict()}, title="Example scene: estimated ERS")
+    )
+    best = doc["best"]
+    print(f"estimated the example scene in {doc['elapsed_ms']:.1f} ms with model {version}")
     if best is not None:
         print(
-            f"best base position: x={result.x[best[1]]:.3f} m, y={result.y[best[0]]:.3f} m, "
-            f"ERS {result.ers[best[0]][best[1]]:.3f}"
+            f"recommended base position: x={best['x']:.3f} m, y={best['y']:.3f} m, "
+            f"estimated ERS {best['ers']:.3f}"
         )
-    print(f"wrote {out / 'scene.json'}, {out / 'label.json'}, {out / 'heatmap.png'}")
+    written = [out / "scene.json", out / "estimate.json", out / "estimate.png"]
+    if args.exact:
+        result = run_label(scene, args)
+        _write_json(out / "label.json", result.to_json())
+        plot_label(result.to_json(), out / "heatmap.png", title="Example scene: exact ERS")
+        (out / "compare.png").write_bytes(render_comparison(result, np.asarray(doc["ers"])))
+        print(f"labelled the example scene exactly in {result.provenance['seconds']:.1f} s")
+        written += [out / "label.json", out / "heatmap.png", out / "compare.png"]
+    print("wrote " + ", ".join(str(p) for p in written))
     return 0
 
 
@@ -457,8 +498,13 @@ def build_parser() -> argparse.ArgumentParser:
     mr.add_argument("--store", default=None, help=store_help)
     mr.set_defaults(func=cmd_models_rollback)
 
-    demo = sub.add_parser("demo", help="label the example scene and draw its heatmap")
-    demo.add_argument("--out-dir", default="out", help="folder for scene, label and picture")
+    demo = sub.add_parser(
+        "demo", help="train a model if none, estimate the example scene (--exact: label it too)"
+    )
+    demo.add_argument("--out-dir", default="out", help="folder for scene, estimate and pictures")
+    demo.add_argument("--exact", action="store_true", help="also label the scene exactly")
+    demo.add_argument("--datasets", default="datasets", help="committed datasets folder")
+    demo.add_argument("--store", default=None, help="model store folder")
     _add_label_options(demo)
     demo.set_defaults(func=cmd_demo)
     return parser
