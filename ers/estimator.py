@@ -42,6 +42,11 @@ ALL_FEATURES = (*BASE_FEATURES, "free_ers", "open_ers", "goal_ers")
 #: Features computed from the empty-scene map (and its goal spheres).
 MAP_FEATURES = ("free_ers", "open_ers", "goal_ers")
 DEFAULT_FEATURES = ALL_FEATURES
+#: Estimates below this are reported as 0 (ERS units). The trees' average is rarely exactly
+#: 0, and a cell estimated "a fraction of one direction" is most often unreachable: this
+#: keeps Type 3 errors (act = 0, est > 0) rare. 0.05 is 0.7 of one direction's step
+#: (1 / 14); it was chosen on a split of the training set, never on the evaluation set.
+DEFAULT_ZERO_BELOW = 0.05
 #: Threads that evaluate the trees of one estimate (the machine's cores, at most 4).
 PREDICT_THREADS = max(1, min(4, os.cpu_count() or 1))
 #: Version of the estimator's feature pipeline, recorded in every model's manifest.
@@ -174,6 +179,7 @@ class ErsEstimator:
         min_samples_leaf: int = 1,
         random_state: int = 0,
         n_jobs: int | None = None,
+        zero_below: float = DEFAULT_ZERO_BELOW,
     ) -> None:
         unknown = [f for f in feature_names if f not in ALL_FEATURES]
         if unknown or not feature_names:
@@ -183,6 +189,9 @@ class ErsEstimator:
         self.min_samples_leaf = min_samples_leaf
         self.random_state = random_state
         self.n_jobs = n_jobs
+        if not 0.0 <= zero_below < 0.5:
+            raise ModelError(f"zero_below must be within [0, 0.5), got {zero_below}")
+        self.zero_below = zero_below
 
     # ------------------------------------------------------------------ features
     def _features(self, scene: Scene, points: FloatArray, free: FreeMap | None) -> FloatArray:
@@ -287,6 +296,7 @@ class ErsEstimator:
             for f in futures:
                 f.result()
         mean = np.clip(per_tree.mean(axis=0), 0.0, 1.0)
+        mean[mean < self.zero_below] = 0.0
         std = per_tree.std(axis=0)
         return mean, std
 
@@ -342,6 +352,7 @@ class ErsEstimator:
                 "feature_names": list(self.feature_names),
                 "min_samples_leaf": self.min_samples_leaf,
                 "random_state": self.random_state,
+                "zero_below": self.zero_below,
             },
             "model": self.model_,
             "free_map": self.free_map_,

@@ -3,7 +3,8 @@
 P = cells where ERS_est > 0 or ERS_act > 0; ARE = mean |est - act| over P per scene,
 averaged per obstacle count (the paper's Table I). Type 2: act > 0 and est = 0. Type 3:
 act = 0 and est > 0 (the dangerous one), both as fractions of P summed over scenes. Pose
-success: ERS_act > 0 at the recommended pose; regret: max ERS_act - ERS_act there.
+success: ERS_act > 0 at the recommended pose (or, when nothing is recommended, nothing is
+reachable); regret: max ERS_act - ERS_act there.
 The baseline is the obstacle-free map masked by the table and base feasibility (what
 inverse-reachability tools give), evaluated the same way in the same run.
 """
@@ -59,13 +60,15 @@ def score_scene(est: FloatArray, std: FloatArray, label: LabelResult) -> SceneSc
     are = float(np.abs(est - act)[p].mean()) if p.any() else 0.0
     cands = recommend(label.x, label.y, est, std, top_k=1)
     got = float(act[cands[0].row, cands[0].col]) if cands else 0.0
+    # recommending nothing is right when nothing is reachable
+    pose_ok = got > 0 if cands else float(act.max()) == 0.0
     return SceneScore(
         obstacles=len(label.scene.obstacles),
         are=are,
         p_cells=int(p.sum()),
         type2=int(((act > 0) & (est == 0)).sum()),
         type3=int(((act == 0) & (est > 0)).sum()),
-        pose_ok=got > 0,
+        pose_ok=pose_ok,
         regret=float(act.max() - got),
     )
 
