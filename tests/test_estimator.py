@@ -16,7 +16,7 @@ from ers.exact import LabelResult
 from ers.hand import hand_clear_mask
 from ers.placement import neighbourhood_scores, recommend
 from ers.scene import Grid, Obstacle, Scene, Table
-from ers.training import empty_label, train_and_publish
+from ers.training import free_map, train_and_publish
 from model_store import ModelStore
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -30,7 +30,7 @@ def scenes() -> list[LabelResult]:
 
 @pytest.fixture(scope="module")
 def free() -> FreeMap:
-    return FreeMap.from_label(empty_label(DATASETS))
+    return free_map(DATASETS)
 
 
 @pytest.fixture(scope="module")
