@@ -1,0 +1,35 @@
+"""Summary of a committed dataset (prints the figures quoted in datasets/README.md).
+
+.venv/bin/python bench/dataset_summary.py datasets/train datasets/eval
+"""
+
+from __future__ import annotations
+
+import statistics
+import sys
+from collections import Counter
+from pathlib import Path
+
+from ers.dataset import iter_dataset
+
+
+def main(argv: list[str]) -> int:
+    for d in argv:
+        docs = [doc for _, doc in iter_dataset(Path(d))]
+        secs = [float(doc["provenance"]["seconds"]) for doc in docs]
+        counts = Counter(int(doc["obstacle_count"]) for doc in docs)
+        seeds = [int(doc["scene_seed"]) for doc in docs]
+        versions = {doc["provenance"]["labeller_version"] for doc in docs}
+        procs = {doc["provenance"].get("processes") for doc in docs}
+        print(
+            f"{d}: {len(docs)} scenes, obstacle counts {dict(sorted(counts.items()))}, "
+            f"scene seeds {min(seeds)}..{max(seeds)}, labeller {sorted(versions)}, "
+            f"processes {sorted(p for p in procs if p is not None)}; labelling time "
+            f"{sum(secs) / 60:.1f} min in all, median {statistics.median(secs):.1f} s, "
+            f"min {min(secs):.1f} s, max {max(secs):.1f} s per scene"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
