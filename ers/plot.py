@@ -164,7 +164,7 @@ def render_comparison(label: Any, est: Any, *, title: str | None = None) -> byte
     dx = x[1] - x[0] if len(x) > 1 else 1.0
     dy = y[1] - y[0] if len(y) > 1 else 1.0
     extent = (x[0] - dx / 2, x[-1] + dx / 2, y[0] - dy / 2, y[-1] + dy / 2)
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.8), dpi=90)
+    fig, axes = plt.subplots(1, 3, figsize=(16, 5.0), dpi=90, layout="constrained")
     try:
         for ax, val, name in ((axes[0], act, "exact ERS"), (axes[1], est, "estimated ERS")):
             im = ax.imshow(
