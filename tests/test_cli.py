@@ -110,3 +110,86 @@ def test_out_of_range_options_are_refused(argv: list[str]) -> None:
     with pytest.raises(SystemExit) as exc:
         main(argv)
     assert exc.value.code == 2
+
+
+def _small_datasets(tmp_path: Path) -> Path:
+    import shutil
+
+    src = Path(__file__).resolve().parents[1] / "datasets"
+    root = tmp_path / "datasets"
+    (root / "train").mkdir(parents=True)
+    (root / "eval").mkdir()
+    for f in sorted((src / "train").glob("scene-*.json"))[:6]:
+        shutil.copy(f, root / "train" / f.name)
+    for f in sorted((src / "eval").glob("scene-*.json"))[:3]:
+        shutil.copy(f, root / "eval" / f.name)
+    shutil.copytree(src / "empty", root / "empty")
+    return root
+
+
+def test_train_estimate_evaluate_and_models(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    root = _small_datasets(tmp_path)
+    store = tmp_path / "store"
+    common = ["--store", str(store)]
+    train = ["train", "--data", str(root / "train"), "--eval", str(root / "eval"), *common]
+    assert main(train) == 0
+    assert "activated: first model" in capsys.readouterr().out
+    assert main([*train, "--activate", "never"]) == 0
+    scene = tmp_path / "scene.json"
+    main(["scene", "random", "--obstacles", "3", "--seed", "5", "--out", str(scene)])
+    est, png = tmp_path / "est.json", tmp_path / "est.png"
+    rc = main(
+        [
+            "estimate",
+            str(scene),
+            "--out",
+            str(est),
+            "--png",
+            str(png),
+            "--nx",
+            "30",
+            "--current",
+            "0.5",
+            "0.0",
+            *common,
+        ]
+    )
+    assert rc == 0
+    doc = json.loads(est.read_text())
+    assert len(doc["x"]) == 30 and len(doc["ers"][0]) == 30 and len(doc["std"]) == 20
+    assert doc["model_version"] and doc["candidates"][0]["x"] == doc["best"]["x"]
+    assert png.read_bytes()[:8] == PNG_MAGIC
+    capsys.readouterr()
+    assert main(["models", "list", *common]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert len(lines) == 2 and lines[0].startswith("*")
+    second = lines[1].split()[0]
+    assert main(["models", "activate", second, *common]) == 0
+    assert main(["models", "rollback", *common]) == 0
+    assert main(["models", "activate", "../../etc", *common]) == 2
+    assert "version" in capsys.readouterr().err.lower()
+    report = tmp_path / "report"
+    assert main(["evaluate", "--data", str(root / "eval"), "--out", str(report), *common]) == 0
+    assert (report / "report.md").read_text().count("| mean |") == 1
+
+
+def test_estimate_without_a_model_says_what_to_do(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    scene = tmp_path / "scene.json"
+    main(["scene", "random", "--obstacles", "1", "--seed", "5", "--out", str(scene)])
+    rc = main(
+        [
+            "estimate",
+            str(scene),
+            "--out",
+            str(tmp_path / "e.json"),
+            "--store",
+            str(tmp_path / "empty-store"),
+        ]
+    )
+    assert rc == 2
+    assert "ers train" in capsys.readouterr().err
+    assert not (tmp_path / "e.json").exists()
