@@ -6,18 +6,22 @@ ablation shows it helps, ``free_ers``: the ERS of the same base position with no
 from the default grid and stored inside the model, so that estimating needs neither
 PyBullet nor the labeller.
 
-Prediction evaluates every tree directly (``tree_.predict`` on a float32 matrix, skipping
-scikit-learn's per-call input validation, which would cost more than the trees on a
-20 x 20 grid); the mean is the estimate and the spread across trees its uncertainty.
-Output is clipped to [0, 1], then infeasible base cells and the table footprint are set
+Models are stored without pickle (numeric arrays and a JSON header in an ``.npz``), so
+loading a model file can never run code. Prediction evaluates every tree directly
+(``tree_.predict`` on a float32 matrix, skipping scikit-learn's per-call input
+validation, which would cost more than the trees on a 20 x 20 grid); the mean is the
+estimate and the spread across trees its uncertainty. Output is clipped to [0, 1], values
+under ``zero_below`` become 0, then infeasible base cells and the table footprint are set
 to 0 (:mod:`ers.masks`).
 """
 
 from __future__ import annotations
 
 import io
+import json
 import os
 import time
+import zipfile
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -50,6 +54,8 @@ DEFAULT_ZERO_BELOW = 0.05
 #: Threads that evaluate the trees of one estimate (the machine's cores, at most 4).
 PREDICT_THREADS = max(1, min(4, os.cpu_count() or 1))
 #: Version of the estimator's feature pipeline, recorded in every model's manifest.
+#: Version of the artifact layout written by ``ErsEstimator.to_bytes``.
+MODEL_FORMAT = 2
 ESTIMATOR_FEATURE_VERSION = f"{FEATURE_SET_VERSION}+free_ers.1+open_ers.1+goal_ers.1"
 
 
@@ -254,8 +260,14 @@ class ErsEstimator:
     def _prepare(self) -> None:
         """Cache what prediction needs: the raw trees and which columns each one sees."""
         model = self.model_
-        self._trees = [est.tree_ for est in model.estimators_]
-        self._cols = [np.asarray(f, dtype=np.int64) for f in model.estimators_features_]
+        self._set_trees(
+            [est.tree_ for est in model.estimators_],
+            [np.asarray(f, dtype=np.int64) for f in model.estimators_features_],
+        )
+
+    def _set_trees(self, trees: list[Any], cols: list[npt.NDArray[np.int64]]) -> None:
+        self._trees = trees
+        self._cols = cols
         self._all_cols = all(len(c) == len(self.feature_names) for c in self._cols) and all(
             np.array_equal(c, np.arange(len(self.feature_names))) for c in self._cols
         )
@@ -270,7 +282,7 @@ class ErsEstimator:
         return pool
 
     def _check_fitted(self) -> None:
-        if not hasattr(self, "model_"):
+        if not hasattr(self, "_trees"):
             raise ModelError("the estimator is not trained")
 
     # ------------------------------------------------------------------ predict
@@ -341,12 +353,14 @@ class ErsEstimator:
 
     # ------------------------------------------------------------------ persistence
     def to_bytes(self) -> bytes:
-        """Serialised model (joblib). Load only bytes whose digest was checked."""
-        import joblib
+        """The model as a compressed ``.npz`` of plain numeric arrays and a JSON header.
 
+        No pickle: loading never executes code, whatever the bytes (a crafted file is
+        refused as malformed). The store's digest check comes on top of that.
+        """
         self._check_fitted()
-        state = {
-            "format": 1,
+        header: dict[str, Any] = {
+            "format": MODEL_FORMAT,
             "params": {
                 "n_estimators": self.n_estimators,
                 "feature_names": list(self.feature_names),
@@ -354,35 +368,103 @@ class ErsEstimator:
                 "random_state": self.random_state,
                 "zero_below": self.zero_below,
             },
-            "model": self.model_,
-            "free_map": self.free_map_,
+            "n_trees": len(self._trees),
+            "n_features": len(self.feature_names),
+            "max_depth": [int(t.max_depth) for t in self._trees],
             "n_training_examples": self.n_training_examples_,
             "training_target": self.training_target_,
             "training_base_z": self.training_base_z_,
             "fit_seconds": self.fit_seconds_,
+            "free_map": None,
         }
+        arrays: dict[str, Any] = {}
+        for i, tree in enumerate(self._trees):
+            state = tree.__getstate__()
+            arrays[f"tree{i}_nodes"] = state["nodes"]
+            arrays[f"tree{i}_values"] = state["values"]
+            arrays[f"tree{i}_cols"] = self._cols[i]
+        free = self.free_map_
+        if free is not None:
+            header["free_map"] = {
+                "normaliser": free.normaliser,
+                "target": free.target,
+                "base_z": free.base_z,
+                "spheres_grid": None if free.spheres is None else free.spheres.grid,
+            }
+            arrays.update(free_xs=free.xs, free_ys=free.ys, free_ers=free.ers, free_mask=free.mask)
+            if free.spheres is not None:
+                arrays.update(
+                    sph_centres=free.spheres.centres,
+                    sph_radii=free.spheres.radii,
+                    sph_bound_centres=free.spheres.bound_centres,
+                    sph_bound_radii=free.spheres.bound_radii,
+                )
+        arrays["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
         buf = io.BytesIO()
-        joblib.dump(state, buf, compress=3)
+        np.savez_compressed(buf, **arrays)
         return buf.getvalue()
 
     @classmethod
     def from_verified_bytes(cls, data: bytes) -> ErsEstimator:
-        """Rebuild from :meth:`to_bytes` output. ``data`` MUST come from a digest-checked
-        source (``model_store.ModelStore.load_artifact``): unpickling runs code."""
-        import joblib
+        """Rebuild from :meth:`to_bytes` output (numeric arrays only, never unpickled)."""
+        from sklearn.tree._tree import NODE_DTYPE, Tree
 
         try:
-            state: dict[str, Any] = joblib.load(io.BytesIO(data))
-            est = cls(**state["params"])
-            est.model_ = state["model"]
-            est.free_map_ = state["free_map"]
-            est.n_training_examples_ = int(state["n_training_examples"])
-            est.training_target_ = dict(state["training_target"])
-            est.training_base_z_ = float(state["training_base_z"])
-            est.fit_seconds_ = float(state["fit_seconds"])
-            est._prepare()
-        except (KeyError, TypeError, ValueError, EOFError, AttributeError) as exc:
+            with np.load(io.BytesIO(data), allow_pickle=False) as z:
+                header = json.loads(bytes(z["header"]).decode())
+                if header.get("format") != MODEL_FORMAT:
+                    raise ModelError(f"unknown model format {header.get('format')!r}")
+                est = cls(**header["params"])
+                n_features = int(header["n_features"])
+                trees, cols = [], []
+                for i in range(int(header["n_trees"])):
+                    nodes = z[f"tree{i}_nodes"]
+                    values = z[f"tree{i}_values"]
+                    if nodes.dtype != np.dtype(NODE_DTYPE) or values.dtype != np.float64:
+                        raise ModelError(f"tree {i} does not have scikit-learn's node layout")
+                    tree = Tree(n_features, np.array([1], dtype=np.intp), 1)
+                    tree.__setstate__(
+                        {
+                            "max_depth": int(header["max_depth"][i]),
+                            "node_count": len(nodes),
+                            "nodes": nodes,
+                            "values": values,
+                        }
+                    )
+                    trees.append(tree)
+                    cols.append(np.asarray(z[f"tree{i}_cols"], dtype=np.int64))
+                fm = header["free_map"]
+                free = None
+                if fm is not None:
+                    spheres = None
+                    if fm["spheres_grid"] is not None:
+                        spheres = GoalSpheres(
+                            centres=z["sph_centres"],
+                            radii=z["sph_radii"],
+                            grid=fm["spheres_grid"],
+                            bound_centres=z["sph_bound_centres"],
+                            bound_radii=z["sph_bound_radii"],
+                        )
+                    free = FreeMap(
+                        xs=z["free_xs"],
+                        ys=z["free_ys"],
+                        ers=z["free_ers"],
+                        mask=z["free_mask"],
+                        normaliser=int(fm["normaliser"]),
+                        target=dict(fm["target"]),
+                        base_z=float(fm["base_z"]),
+                        spheres=spheres,
+                    )
+        except ModelError:
+            raise
+        except (KeyError, TypeError, ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
             raise ModelError(f"model artifact is not an ERS estimator: {exc}") from exc
+        est.free_map_ = free
+        est.n_training_examples_ = int(header["n_training_examples"])
+        est.training_target_ = dict(header["training_target"])
+        est.training_base_z_ = float(header["training_base_z"])
+        est.fit_seconds_ = float(header["fit_seconds"])
+        est._set_trees(trees, cols)
         return est
 
 

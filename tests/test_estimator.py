@@ -200,3 +200,25 @@ def test_train_and_publish_gates_activation(tmp_path: Path) -> None:
     )
     assert not never.activated and store.active_version() == first.manifest.version
     assert len(store.list_versions()) == 2
+
+
+def test_a_pickle_is_refused_and_never_runs(tmp_path: Path) -> None:
+    import pickle
+
+    marker = tmp_path / "ran"
+
+    class Evil:
+        def __reduce__(self) -> tuple[object, tuple[str]]:
+            import os
+
+            return (os.system, (f"touch {marker}",))
+
+    with pytest.raises(ModelError):
+        ErsEstimator.from_verified_bytes(pickle.dumps(Evil()))
+    assert not marker.exists()
+
+
+def test_truncated_artifact_is_refused(model: ErsEstimator) -> None:
+    data = model.to_bytes()
+    with pytest.raises(ModelError):
+        ErsEstimator.from_verified_bytes(data[: len(data) // 2])
