@@ -320,11 +320,17 @@ class ErsEstimator:
         pts = grid.points()
         flat = pts.reshape(-1, 2)
         t1 = time.perf_counter()
-        mean, std = self.predict_points(scene, flat)
+        # Cells that are 0 whatever the trees say: the base cannot stand there, or the arm
+        # reaches nothing from there even without obstacles (DESIGN eq. 1: obstacles only
+        # lower ERS). Only the others are featurised and predicted.
+        active = ~zero_cells(scene, flat)
+        if self.free_map_ is not None:
+            active &= self.free_map_.at(flat) > 0.0
+        mean = np.zeros(len(flat))
+        std = np.zeros(len(flat))
         t2 = time.perf_counter()
-        zero = zero_cells(scene, flat)
-        mean = np.where(zero, 0.0, mean)
-        std = np.where(zero, 0.0, std)
+        if active.any():
+            mean[active], std[active] = self.predict_points(scene, flat[active])
         t3 = time.perf_counter()
         warnings = []
         if (
@@ -345,8 +351,8 @@ class ErsEstimator:
             std=std.reshape(grid.ny, grid.nx),
             timings_ms={
                 "grid": 1e3 * (t1 - t0),
-                "features_and_trees": 1e3 * (t2 - t1),
-                "masks": 1e3 * (t3 - t2),
+                "masks": 1e3 * (t2 - t1),
+                "features_and_trees": 1e3 * (t3 - t2),
             },
             warnings=warnings,
         )
