@@ -175,13 +175,21 @@ def write_report(
     labels: Sequence[LabelResult] = (),
     header: str = "",
     n_pictures: int = 3,
+    ablation_rows: Sequence[dict[str, Any]] = (),
 ) -> list[Path]:
     """report.md, metrics.json and pictures (exact vs estimate; error types)."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
     md = out_dir / "report.md"
-    md.write_text(f"# ERS estimator evaluation\n\n{header}\n\n{markdown_table(metrics)}")
+    text = f"# ERS estimator evaluation\n\n{header}\n\n{markdown_table(metrics)}"
+    if ablation_rows:
+        text += (
+            "\n## Feature ablation\n\nEach row: 200 trees, same seed, trained on the same "
+            "training set and evaluated on the same scenes as above.\n\n"
+            + ablation_table(ablation_rows)
+        )
+    md.write_text(text)
     written.append(md)
     js = out_dir / "metrics.json"
     js.write_text(json.dumps(metrics, indent=1, allow_nan=False))
@@ -209,3 +217,56 @@ def _pick_scenes(labels: Sequence[LabelResult], n: int) -> list[LabelResult]:
         return list(by_count)
     idx = np.linspace(0, len(by_count) - 1, n).round().astype(int)
     return [by_count[i] for i in idx]
+
+
+#: Feature sets compared by the ablation: the paper's, then each extra feature added.
+ABLATION_SETS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("paper (L1, L2, theta, L3, FF)", ("L1", "L2", "theta", "L3", "FF")),
+    ("+ free_ers", ("L1", "L2", "theta", "L3", "FF", "free_ers")),
+    ("+ free_ers, open_ers", ("L1", "L2", "theta", "L3", "FF", "free_ers", "open_ers")),
+    ("+ free_ers, goal_ers", ("L1", "L2", "theta", "L3", "FF", "free_ers", "goal_ers")),
+    (
+        "all (the shipped model)",
+        ("L1", "L2", "theta", "L3", "FF", "free_ers", "open_ers", "goal_ers"),
+    ),
+)
+
+
+def ablation(
+    train_labels: Sequence[LabelResult],
+    eval_labels: Sequence[LabelResult],
+    free: FreeMap,
+    *,
+    seed: int = 0,
+    progress: Callable[[str], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Train one 200-tree model per feature set on the same data and evaluate each."""
+    rows = []
+    for name, feats in ABLATION_SETS:
+        if progress:
+            progress(name)
+        est = ErsEstimator(feature_names=feats, random_state=seed).fit(train_labels, free)
+        m = evaluate(est, eval_labels)
+        rows.append(
+            {
+                "features": name,
+                "mean_are": m["mean_are"],
+                "worst_obstacle_count_are": max(m["are_by_obstacles"].values()),
+                "type3_rate": m["type3_rate"],
+                "pose_success": m["pose_success"],
+            }
+        )
+    return rows
+
+
+def ablation_table(rows: Sequence[dict[str, Any]]) -> str:
+    lines = [
+        "| features | mean ARE | worst obstacle-count ARE | Type 3 / P | pose success |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['features']} | {r['mean_are']:.4f} | {r['worst_obstacle_count_are']:.4f} | "
+            f"{r['type3_rate']:.4f} | {r['pose_success']:.3f} |"
+        )
+    return "\n".join(lines) + "\n"

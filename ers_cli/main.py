@@ -342,11 +342,24 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     labels = load_dataset(Path(args.data))
     metrics = evaluate(est, labels)
     metrics["model_version"] = version
-    header = (
-        f"Model `{version}` on `{args.data}` ({len(labels)} scenes). "
-        "Reproduce: `ers evaluate --data " + args.data + " --out " + args.out + "`."
+    rows: list[dict[str, Any]] = []
+    command = f"ers evaluate --data {args.data} --out {args.out}"
+    if args.ablation:
+        from ers.dataset import load_dataset as load
+        from ers.evaluation import ablation
+
+        command += f" --ablation {args.ablation}"
+        rows = ablation(
+            load(Path(args.ablation)),
+            labels,
+            est.free_map_,
+            progress=lambda msg: print(f"... ablation: {msg}", file=sys.stderr),
+        )
+        metrics["ablation"] = rows
+    header = f"Model `{version}` on `{args.data}` ({len(labels)} scenes). Reproduce: `{command}`."
+    written = write_report(
+        metrics, Path(args.out), estimator=est, labels=labels, header=header, ablation_rows=rows
     )
-    written = write_report(metrics, Path(args.out), estimator=est, labels=labels, header=header)
     print(markdown_table(metrics))
     print("wrote " + ", ".join(str(p) for p in written))
     return 0
@@ -481,6 +494,12 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate = sub.add_parser("evaluate", help="the paper's Table I and error rates")
     evaluate.add_argument("--data", default="datasets/eval")
     evaluate.add_argument("--out", default="report")
+    evaluate.add_argument(
+        "--ablation",
+        default=None,
+        metavar="TRAIN_DIR",
+        help="also train one model per feature set on TRAIN_DIR and compare them",
+    )
     evaluate.add_argument("--model", default=None, help="model version (default: active)")
     evaluate.add_argument("--store", default=None, help=store_help)
     evaluate.set_defaults(func=cmd_evaluate)
