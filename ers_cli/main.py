@@ -526,10 +526,22 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--store", default=None, help="model store folder")
     _add_label_options(demo)
     demo.set_defaults(func=cmd_demo)
+    sub.add_parser("serve", help="HTTP API + workers + Redis (ers serve --help)", add_help=False)
+    sub.add_parser("worker", help="RQ workers (ers worker --help)", add_help=False)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    # serve and worker have their own parsers; import the web and queue stacks only for them
+    if argv[:1] == ["serve"]:
+        from service.cli import main as serve_main
+
+        return int(serve_main(argv[1:]))
+    if argv[:1] == ["worker"]:
+        from worker.cli import main as worker_main
+
+        return int(worker_main(argv[1:]))
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

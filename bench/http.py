@@ -1,0 +1,194 @@
+"""HTTP benchmark of the service (run by hand; prints figures, asserts nothing).
+
+    .venv/bin/python bench/http.py [--url http://127.0.0.1:8000] [--requests 200]
+                                   [--skip-label] [--skip-estimate] [--data-dir DIR]
+
+1. Latency of ``POST /v1/estimate`` over loopback from one client (httpx, keep-alive):
+   20 x 20 and 100 x 100 grids, JSON and PNG; p50 / p99 / max over ``--requests`` after a
+   warm-up. Targets: 20 x 20 JSON p50 <= 10 ms and p99 <= 30 ms; 100 x 100 JSON p50 <= 150 ms.
+2. Wall time of labelling one default 20 x 20 scene through the queue with 1 and with 2
+   workers, and their ratio (target <= 0.6). Needs its own servers (not with --url).
+
+Without ``--url`` it starts ``ers-serve`` itself (``python -m service.cli``) on a free port
+with a temporary ``ERS_DATA_DIR`` (or ``--data-dir``); an empty store makes ``serve``
+train the first model from the committed datasets first (200 trees: a minute or two).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+# This file is named like the standard library's ``http`` package; run as a script its
+# folder would come first on sys.path and hide it. Keep the folder off the path.
+_HERE = Path(__file__).resolve().parent
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
+
+import argparse  # noqa: E402
+import os  # noqa: E402
+import shutil  # noqa: E402
+import signal  # noqa: E402
+import statistics  # noqa: E402
+import subprocess  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from collections.abc import Iterator  # noqa: E402
+from contextlib import contextmanager  # noqa: E402
+from typing import Any  # noqa: E402
+
+import httpx  # noqa: E402
+
+REPO = _HERE.parent
+
+SCENE: dict[str, Any] = {
+    "target": {"radius": 0.04, "height": 0.12},
+    "obstacles": [
+        {"center": [0.3, 0.2, 0.1], "size": [0.2, 0.2, 0.2], "yaw": 0.5},
+        {"center": [-0.25, 0.3, 0.15], "size": [0.15, 0.3, 0.3], "yaw": -0.3},
+        {"center": [0.05, 0.5, 0.1], "size": [0.3, 0.12, 0.2], "yaw": 0.1},
+    ],
+    "table": {"center": [0.0, 0.45], "size": [2.0, 1.0]},
+    "base_z": 0.0,
+}
+#: A labelling scene: obstacles beside the target but no table, so most cells are planned.
+LABEL_SCENE: dict[str, Any] = {
+    "obstacles": [
+        {"center": [0.35, 0.1, 0.1], "size": [0.2, 0.2, 0.2], "yaw": 0.4},
+        {"center": [-0.2, -0.35, 0.12], "size": [0.25, 0.15, 0.24], "yaw": -0.2},
+        {"center": [0.1, 0.55, 0.08], "size": [0.3, 0.12, 0.16], "yaw": 0.1},
+    ],
+}
+
+
+def free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@contextmanager
+def serve(data_dir: Path, processes: int) -> Iterator[str]:
+    """A private ``ers serve`` (embedded Redis, ``processes`` workers); yields its URL."""
+    port = free_port()
+    env = dict(os.environ)
+    env["ERS_DATA_DIR"] = str(data_dir)
+    env.pop("ERS_REDIS_URL", None)
+    env.setdefault("ERS_CACHE_DIR", str(REPO / ".cache" / "ers"))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "service.cli", "--port", str(port), "--processes", str(processes)],
+        cwd=REPO,
+        env=env,
+    )
+    url = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 900
+        while True:
+            if proc.poll() is not None:
+                raise SystemExit(f"ers serve exited with {proc.returncode}")
+            try:
+                if httpx.get(f"{url}/readyz", timeout=2).status_code == 200:
+                    break
+            except httpx.TransportError:
+                pass
+            if time.monotonic() > deadline:
+                raise SystemExit("ers serve did not become ready within 900 s")
+            time.sleep(0.5)
+        yield url
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def _pct(values: list[float], q: float) -> float:
+    ordered = sorted(values)
+    return ordered[min(len(ordered) - 1, max(0, round(q * (len(ordered) - 1))))]
+
+
+def bench_estimate(url: str, n_requests: int) -> None:
+    print(f"\nPOST /v1/estimate, one client, keep-alive, {n_requests} requests after warm-up")
+    print(f"{'grid':>9} {'format':>6} {'p50 ms':>8} {'p99 ms':>8} {'max ms':>8} {'server ms':>9}")
+    with httpx.Client(base_url=url, timeout=60) as client:
+        for n in (20, 100):
+            body = dict(SCENE, grid={"nx": n, "ny": n})
+            for fmt, accept in (("json", "application/json"), ("png", "image/png")):
+                count = n_requests if fmt == "json" else max(20, n_requests // 4)
+                times: list[float] = []
+                server: list[float] = []
+                for i in range(count + 10):
+                    t0 = time.perf_counter()
+                    r = client.post("/v1/estimate", json=body, headers={"Accept": accept})
+                    dt = 1e3 * (time.perf_counter() - t0)
+                    r.raise_for_status()
+                    if i >= 10:
+                        times.append(dt)
+                        if fmt == "json":
+                            server.append(float(r.json()["elapsed_ms"]))
+                srv = f"{statistics.median(server):9.1f}" if server else f"{'-':>9}"
+                print(
+                    f"{n:>4} x{n:<4}{fmt:>6} {_pct(times, 0.5):8.1f} {_pct(times, 0.99):8.1f} "
+                    f"{max(times):8.1f} {srv}"
+                )
+
+
+def label_once(url: str) -> float:
+    with httpx.Client(base_url=url, timeout=60) as client:
+        t0 = time.perf_counter()
+        r = client.post("/v1/labels", json=LABEL_SCENE)
+        r.raise_for_status()
+        label_id = r.json()["id"]
+        while True:
+            doc = client.get(f"/v1/labels/{label_id}").json()
+            if doc["status"] == "finished":
+                return time.perf_counter() - t0
+            if doc["status"] == "failed":
+                raise SystemExit(f"labelling failed: {doc['error']}")
+            time.sleep(0.2)
+
+
+def bench_label(data_dir: Path) -> None:
+    print("\nlabelling one default 20 x 20 scene (3 obstacles) through the queue")
+    seconds = {}
+    for workers in (1, 2):
+        with serve(data_dir, workers) as url:
+            seconds[workers] = label_once(url)
+        print(f"  {workers} worker(s): {seconds[workers]:.1f} s")
+    print(f"  ratio 2 workers / 1 worker: {seconds[2] / seconds[1]:.2f} (target <= 0.6)")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--url", help="a running service (default: start one)")
+    parser.add_argument("--requests", type=int, default=200)
+    parser.add_argument("--data-dir", type=Path, help="ERS_DATA_DIR for the servers it starts")
+    parser.add_argument("--skip-estimate", action="store_true")
+    parser.add_argument("--skip-label", action="store_true")
+    args = parser.parse_args()
+    print(f"cores: {os.cpu_count()}, load average: {os.getloadavg()[0]:.2f}")
+    tmp = None if args.data_dir else Path(tempfile.mkdtemp(prefix="ers-bench-http-"))
+    data_dir = args.data_dir or (tmp / "data" if tmp else Path("data"))
+    try:
+        if not args.skip_estimate:
+            if args.url:
+                bench_estimate(args.url, args.requests)
+            else:
+                with serve(data_dir, 0) as url:
+                    bench_estimate(url, args.requests)
+        if not args.skip_label:
+            if args.url:
+                print("\nlabelling: skipped with --url (it starts servers with 1 and 2 workers)")
+            else:
+                bench_label(data_dir)
+    finally:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

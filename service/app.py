@@ -1,0 +1,113 @@
+"""The FastAPI app factory. Nothing is built at import time: ``create_app(settings)``
+makes the store, the model holder, the Redis client (which connects lazily) and the
+metrics registry of one app."""
+
+from __future__ import annotations
+
+import logging
+import threading
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from dataclasses import dataclass
+
+from fastapi import FastAPI
+from fastapi.routing import APIRoute
+from redis import Redis
+
+from model_store import ModelStore
+from model_store.labels import LabelStore
+from service.errors import install_error_handlers
+from service.metrics import ServiceMetrics
+from service.middleware import BodyLimitMiddleware, MetricsMiddleware
+from service.model_holder import ModelHolder
+from service.queue import JobQueue
+from service.settings import Settings
+
+logger = logging.getLogger("ers.service")
+
+API_VERSION = "1.0.0"
+#: Seconds to wait for Redis to answer before a request gives up.
+REDIS_TIMEOUT_S = 5.0
+
+
+@dataclass
+class ServiceState:
+    """Everything one app holds; routes reach it through ``StateDep``."""
+
+    settings: Settings
+    store: ModelStore
+    labels: LabelStore
+    models: ModelHolder
+    metrics: ServiceMetrics
+    redis: Redis | None
+    jobs: JobQueue | None
+    png_lock: threading.Lock  # matplotlib's pyplot is not thread-safe
+
+
+def _operation_id(route: APIRoute) -> str:
+    """Stable operation ids: the route's name (set explicitly on every route)."""
+    return route.name
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    settings = settings if settings is not None else Settings()
+    metrics = ServiceMetrics()
+    store = ModelStore(settings.models_dir)
+    labels = LabelStore(settings.labels_dir)
+    url = settings.redis_url_value()
+    redis = (
+        None
+        if url is None
+        else Redis.from_url(url, socket_timeout=REDIS_TIMEOUT_S, socket_connect_timeout=2.0)
+    )
+    jobs = None if redis is None else JobQueue(redis, settings, labels, metrics)
+    if jobs is not None:
+        metrics.add_job_counts(jobs.job_counts)
+    state = ServiceState(
+        settings=settings,
+        store=store,
+        labels=labels,
+        models=ModelHolder(
+            store, check_interval_s=settings.model_check_interval_s, metrics=metrics
+        ),
+        metrics=metrics,
+        redis=redis,
+        jobs=jobs,
+        png_lock=threading.Lock(),
+    )
+
+    @asynccontextmanager
+    async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
+        state.models.refresh(force=True)
+        if state.models.loaded is None:
+            logger.warning(
+                "no model loaded at start-up (%s); estimates answer 503 until one is activated",
+                state.models.last_error or "the model store has no active version",
+            )
+        try:
+            yield
+        finally:
+            if redis is not None:
+                redis.close()
+
+    app = FastAPI(
+        title="ERS placement service",
+        version=API_VERSION,
+        description=(
+            "Ease of Reach Score for a wheelchair-mounted Kinova JACO2 arm: fast estimates, "
+            "exact labelling on workers, retraining and model versions. Units: metres, "
+            "radians. Admin routes need the `X-Admin-Token` header."
+        ),
+        generate_unique_id_function=_operation_id,
+        lifespan=lifespan,
+    )
+    app.state.ers = state
+    install_error_handlers(app)
+
+    from service.routes import router
+
+    app.include_router(router)
+    # Outermost last: metrics see every request, including those refused as too large.
+    app.add_middleware(BodyLimitMiddleware, max_body_bytes=settings.max_body_bytes)
+    app.add_middleware(MetricsMiddleware, metrics=metrics)
+    return app

@@ -1,0 +1,213 @@
+"""``ers serve`` / ``ers-serve``: the whole system on one machine with one command.
+
+    ers-serve [--host 127.0.0.1] [--port 8000] [--processes N]
+
+* With ``ERS_REDIS_URL`` unset, starts a private redis-server (loopback, random password,
+  append-only file in ``<ERS_DATA_DIR>/redis``); with it set, uses that Redis.
+* If the model store is empty, trains the first model from the committed datasets
+  (in this process, before the API starts) so that the first estimate works.
+* Starts N worker processes (``python -m worker.cli``; default: all cores; 0: none) and
+  the API (uvicorn), and stops them all on Ctrl-C or SIGTERM.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from types import FrameType
+
+from pydantic import SecretStr
+
+from ers.errors import ErsError
+from service.settings import Settings
+
+#: How long workers get to finish their current job on shutdown before they are killed (s).
+WORKER_STOP_TIMEOUT_S = 30.0
+
+
+def _say(message: str) -> None:
+    print(f"ers serve: {message}", flush=True)
+
+
+def train_first_model(settings: Settings) -> None:
+    """Train and activate a first model from ``ERS_DATASETS_DIR`` when the store is empty."""
+    from ers.exact import LabelResult
+    from ers.training import train_and_publish
+    from model_store import ModelStore
+    from model_store.labels import LabelStore
+
+    store = ModelStore(settings.models_dir)
+    if store.active_version() is not None:
+        return
+    datasets = settings.datasets_dir
+    train_dir = None if datasets is None else datasets / "train"
+    if train_dir is None or not train_dir.is_dir():
+        _say(
+            "the model store is empty and there is no datasets/train folder "
+            "(ERS_DATASETS_DIR); estimates answer 503 until a model is trained"
+        )
+        return
+    eval_dir = datasets / "eval" if datasets is not None else None
+    extra = [LabelResult.from_json(d) for d in LabelStore(settings.labels_dir).documents()]
+    _say(f"the model store is empty: training the first model from {train_dir}")
+    result = train_and_publish(
+        store,
+        [train_dir],
+        eval_dir if eval_dir is not None and eval_dir.is_dir() else None,
+        datasets_root=datasets,
+        activation="always",
+        extra_labels=extra,
+        progress=lambda msg: _say(f"first model: {msg}"),
+    )
+    _say(f"first model {result.manifest.version} active ({result.seconds:.0f} s)")
+
+
+def _show_example_estimate(settings: Settings) -> None:
+    """One estimate of the example scene with the active model, as a start-up self-check."""
+    from ers.estimation import estimate_document
+    from ers.scene import parse_scene
+    from ers.training import load_active
+    from model_store import ModelStore, StoreError
+
+    example = {
+        "target": {"radius": 0.04, "height": 0.12},
+        "obstacles": [{"center": [0.3, 0.2, 0.1], "size": [0.2, 0.2, 0.2], "yaw": 0.5}],
+        "table": {"center": [0.0, 0.45], "size": [2.0, 1.0]},
+        "base_z": 0.0,
+    }
+    try:
+        est, manifest = load_active(ModelStore(settings.data_dir / "models"))
+    except (StoreError, ErsError) as exc:
+        _say(f"no usable model yet ({exc})")
+        return
+    doc = estimate_document(est, parse_scene(example), model_version=manifest.version)
+    best = doc["best"]
+    where = (
+        "nothing reachable"
+        if best is None
+        else (f"park at x={best['x']:.2f} m, y={best['y']:.2f} m (estimated ERS {best['ers']:.2f})")
+    )
+    _say(f"example scene with model {manifest.version}: {where}")
+
+
+def _start_workers(processes: int, redis_url: str, settings: Settings) -> subprocess.Popen[bytes]:
+    env = dict(os.environ)
+    env["ERS_REDIS_URL"] = redis_url  # in the environment, not on the command line (ps)
+    env["ERS_QUEUE_NAME"] = settings.queue_name
+    return subprocess.Popen(
+        [sys.executable, "-m", "worker.cli", "--processes", str(processes)],
+        env=env,
+        start_new_session=True,  # we forward the stop signal ourselves
+    )
+
+
+def _stop_workers(proc: subprocess.Popen[bytes]) -> None:
+    if proc.poll() is not None:
+        return
+    proc.send_signal(signal.SIGTERM)
+    try:
+        proc.wait(timeout=WORKER_STOP_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        proc.send_signal(signal.SIGTERM)  # second signal: workers stop at once
+        try:
+            proc.wait(timeout=5.0)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="ers serve", description="Run the ERS HTTP API with its workers (and Redis)."
+    )
+    parser.add_argument("--host", default="127.0.0.1", help="address to listen on")
+    parser.add_argument("--port", type=int, default=8000, help="TCP port (default 8000)")
+    parser.add_argument(
+        "--processes",
+        type=int,
+        default=None,
+        help="worker processes beside the API (default: all cores; 0: none)",
+    )
+    return parser
+
+
+def _raise_interrupt(_signum: int, _frame: FrameType | None) -> None:
+    raise KeyboardInterrupt
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    processes = args.processes if args.processes is not None else (os.cpu_count() or 1)
+    if not 0 <= processes <= 256:
+        print(f"ers serve: error: --processes must be 0..256, got {processes}", file=sys.stderr)
+        return 2
+    try:
+        settings = Settings()
+    except ValueError as exc:
+        print(f"ers serve: error: invalid ERS_* settings: {exc}", file=sys.stderr)
+        return 2
+    import uvicorn
+
+    from service.app import create_app
+    from service.embedded_redis import EmbeddedRedis, RedisStartError
+
+    # Until uvicorn installs its own handlers, SIGTERM unwinds like Ctrl-C.
+    signal.signal(signal.SIGTERM, _raise_interrupt)
+    redis_server: EmbeddedRedis | None = None
+    workers: subprocess.Popen[bytes] | None = None
+    try:
+        settings.data_dir.mkdir(parents=True, exist_ok=True)
+        url = settings.redis_url_value()
+        if url is None:
+            redis_server = EmbeddedRedis(settings.redis_dir).start()
+            url = redis_server.url
+            url_file = Path(settings.redis_dir) / "url"
+            url_file.write_text(url + "\n")
+            url_file.chmod(0o600)
+            _say(
+                f"started redis-server at {redis_server.redacted_url} "
+                f"(full URL with password in {url_file})"
+            )
+            settings = settings.model_copy(update={"redis_url": SecretStr(url)})
+        else:
+            _say("using the Redis at ERS_REDIS_URL")
+        train_first_model(settings)
+        if processes > 0:
+            workers = _start_workers(processes, url, settings)
+            _say(f"started {processes} worker process(es)")
+        _show_example_estimate(settings)
+        app = create_app(settings)
+        _say(f"API on http://{args.host}:{args.port} (Ctrl-C to stop); try:")
+        _say(
+            f"  curl -s -X POST http://{args.host}:{args.port}/v1/estimate "
+            "-H 'content-type: application/json' -d @examples/scene.json"
+        )
+        uvicorn.Server(
+            uvicorn.Config(app, host=args.host, port=args.port, log_level="info", access_log=False)
+        ).run()
+    except RedisStartError as exc:
+        print(f"ers serve: error: {exc}", file=sys.stderr)
+        return 2
+    except ErsError as exc:
+        print(f"ers serve: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        _say("interrupted")
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        if workers is not None:
+            _say("stopping workers")
+            _stop_workers(workers)
+        if redis_server is not None:
+            _say("stopping redis-server")
+            redis_server.stop()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

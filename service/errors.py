@@ -1,0 +1,177 @@
+"""HTTP errors of the service and the one place that maps every error to a response.
+
+Body of every error response::
+
+    {"error": "<code>", "detail": "<what went wrong and what to do>",
+     "errors": [{"field": "obstacles.0.size.2", "message": "..."}]}   # 422 only
+
+No stack trace is ever sent: unexpected exceptions are logged with their traceback and
+answered with a plain 500.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from redis.exceptions import RedisError
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from ers.errors import ErsError, PlanningError, SceneError
+from model_store.errors import IntegrityError, InvalidVersionId, StoreError, VersionNotFound
+from model_store.labels import LabelNotFound
+
+logger = logging.getLogger("ers.service")
+
+
+class ServiceError(Exception):
+    """An error with an HTTP status, a stable code and a message for the client."""
+
+    status_code = 500
+    code = "internal_error"
+
+    def __init__(self, detail: str, *, headers: dict[str, str] | None = None) -> None:
+        super().__init__(detail)
+        self.detail = detail
+        self.headers = headers
+
+
+class NotFound(ServiceError):
+    status_code = 404
+    code = "not_found"
+
+
+class Unauthorized(ServiceError):
+    status_code = 401
+    code = "unauthorized"
+
+
+class Forbidden(ServiceError):
+    status_code = 403
+    code = "forbidden"
+
+
+class Conflict(ServiceError):
+    status_code = 409
+    code = "conflict"
+
+
+class PayloadTooLarge(ServiceError):
+    status_code = 413
+    code = "payload_too_large"
+
+
+class UnsupportedMediaType(ServiceError):
+    status_code = 415
+    code = "unsupported_media_type"
+
+
+class Unavailable(ServiceError):
+    status_code = 503
+    code = "unavailable"
+
+
+_HTTP_CODES = {404: "not_found", 405: "method_not_allowed", 413: "payload_too_large"}
+
+
+def error_body(code: str, detail: str, errors: Sequence[dict[str, str]] | None = None) -> bytes:
+    import json
+
+    doc: dict[str, Any] = {"error": code, "detail": detail}
+    if errors is not None:
+        doc["errors"] = list(errors)
+    return json.dumps(doc).encode()
+
+
+def _response(
+    status: int,
+    code: str,
+    detail: str,
+    errors: Sequence[dict[str, str]] | None = None,
+    headers: Mapping[str, str] | None = None,
+) -> JSONResponse:
+    content: dict[str, Any] = {"error": code, "detail": detail}
+    if errors is not None:
+        content["errors"] = list(errors)
+    return JSONResponse(content, status_code=status, headers=headers)
+
+
+def _field_name(loc: Sequence[Any]) -> str:
+    parts = list(loc)
+    if parts and parts[0] in ("body", "query", "path", "header"):
+        parts = parts[1:] if parts[0] == "body" else parts
+    return ".".join(str(p) for p in parts) if parts else "(body)"
+
+
+def validation_errors(exc: RequestValidationError) -> list[dict[str, str]]:
+    return [
+        {"field": _field_name(err.get("loc", ())), "message": str(err.get("msg", "invalid"))}
+        for err in exc.errors()
+    ]
+
+
+def domain_status(exc: ErsError) -> tuple[int, str]:
+    """HTTP status and error code of a domain error (``ers`` and ``model_store``)."""
+    if isinstance(exc, SceneError):
+        return 422, "invalid_scene"
+    if isinstance(exc, InvalidVersionId | VersionNotFound | LabelNotFound):
+        return 404, "not_found"
+    if isinstance(exc, IntegrityError):
+        return 500, "model_integrity"
+    if isinstance(exc, StoreError):
+        return 409, "store_conflict"
+    if isinstance(exc, PlanningError):
+        return 500, "planning_error"
+    return 500, "domain_error"
+
+
+def install_error_handlers(app: FastAPI) -> None:
+    """Register the handlers: service errors, domain errors, validation, HTTP, the rest."""
+
+    async def on_service_error(_request: Request, exc: Exception) -> JSONResponse:
+        assert isinstance(exc, ServiceError)
+        return _response(exc.status_code, exc.code, exc.detail, headers=exc.headers)
+
+    async def on_domain_error(request: Request, exc: Exception) -> JSONResponse:
+        assert isinstance(exc, ErsError)
+        status, code = domain_status(exc)
+        if status >= 500:
+            logger.error("%s %s: %s: %s", request.method, request.url.path, code, exc)
+        if isinstance(exc, InvalidVersionId):
+            return _response(status, code, f"no such model version ({exc})")
+        return _response(status, code, str(exc))
+
+    async def on_validation_error(_request: Request, exc: Exception) -> JSONResponse:
+        assert isinstance(exc, RequestValidationError)
+        errors = validation_errors(exc)
+        lines = "; ".join(f"{e['field']}: {e['message']}" for e in errors)
+        return _response(422, "invalid_request", f"invalid request: {lines}", errors)
+
+    async def on_http_error(request: Request, exc: Exception) -> JSONResponse:
+        assert isinstance(exc, StarletteHTTPException)
+        code = _HTTP_CODES.get(exc.status_code, "http_error")
+        detail = str(exc.detail)
+        if exc.status_code in (404, 405) and detail in ("Not Found", "Method Not Allowed"):
+            detail = f"{detail.lower()}: {request.method} {request.url.path}"
+        return _response(exc.status_code, code, detail, headers=exc.headers)
+
+    async def on_redis_error(request: Request, exc: Exception) -> JSONResponse:
+        logger.error("Redis error on %s %s: %s", request.method, request.url.path, exc)
+        return _response(
+            503, "queue_unavailable", f"the job queue (Redis) is unreachable: {type(exc).__name__}"
+        )
+
+    async def on_unexpected(request: Request, exc: Exception) -> JSONResponse:
+        logger.exception("unhandled error on %s %s", request.method, request.url.path)
+        return _response(500, "internal_error", "internal server error; see the service log")
+
+    app.add_exception_handler(ServiceError, on_service_error)
+    app.add_exception_handler(ErsError, on_domain_error)
+    app.add_exception_handler(RequestValidationError, on_validation_error)
+    app.add_exception_handler(StarletteHTTPException, on_http_error)
+    app.add_exception_handler(RedisError, on_redis_error)
+    app.add_exception_handler(Exception, on_unexpected)

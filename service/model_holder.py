@@ -1,0 +1,112 @@
+"""The active estimator of one API process, reloaded when the store's ACTIVE pointer moves.
+
+``current()`` is called on the request path. At most every ``check_interval_s`` it reads
+``store.active_token()`` (one small file read); when the token changed, one request
+thread loads the new version while the others keep serving the old one. A version that
+fails to load (IntegrityError, ...) is logged and the old model keeps serving; the
+failed token is remembered, so it is not retried on every request.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from dataclasses import dataclass
+
+from ers.errors import ErsError
+from ers.estimator import ErsEstimator
+from ers.training import load_active
+from model_store import Manifest, ModelStore
+from service.errors import Unavailable
+from service.metrics import ServiceMetrics
+
+logger = logging.getLogger("ers.service")
+
+Token = tuple[str | None, float]
+
+
+@dataclass(frozen=True)
+class LoadedModel:
+    estimator: ErsEstimator
+    manifest: Manifest
+
+
+class ModelHolder:
+    def __init__(
+        self, store: ModelStore, *, check_interval_s: float, metrics: ServiceMetrics | None = None
+    ) -> None:
+        self.store = store
+        self.check_interval_s = check_interval_s
+        self.metrics = metrics
+        self._model: LoadedModel | None = None
+        self._token: Token | None = None  # token of the last load attempt
+        self._checked_at = float("-inf")  # monotonic s
+        self._lock = threading.Lock()
+        self.last_error: str | None = None
+
+    @property
+    def loaded(self) -> LoadedModel | None:
+        return self._model
+
+    def refresh(self, *, force: bool = False) -> None:
+        """Reload if the active version changed (and the interval has passed, or force)."""
+        now = time.monotonic()
+        if not force and now - self._checked_at < self.check_interval_s:
+            return
+        if not self._lock.acquire(blocking=force):
+            return  # another thread is checking or loading; serve what we have
+        try:
+            self._checked_at = now
+            try:
+                token = self.store.active_token()
+            except ErsError as exc:
+                self._fail(None, f"cannot read the active model pointer: {exc}")
+                return
+            if token == self._token:
+                return
+            if token[0] is None:
+                self._token = token
+                self.last_error = None
+                return
+            self._load(token)
+        finally:
+            self._lock.release()
+
+    def _load(self, token: Token) -> None:
+        t0 = time.perf_counter()
+        try:
+            estimator, manifest = load_active(self.store)
+        except ErsError as exc:
+            self._fail(token, f"cannot load model version {token[0]}: {exc}")
+            return
+        self._model = LoadedModel(estimator, manifest)
+        self._token = token
+        self.last_error = None
+        if self.metrics:
+            self.metrics.model_reloads.labels("ok").inc()
+        logger.info(
+            "serving model version %s (loaded in %.2f s)",
+            manifest.version,
+            time.perf_counter() - t0,
+        )
+
+    def _fail(self, token: Token | None, message: str) -> None:
+        if token is not None:
+            self._token = token
+        self.last_error = message
+        if self.metrics:
+            self.metrics.model_reloads.labels("failed").inc()
+        kept = self._model.manifest.version if self._model else None
+        logger.error("%s; still serving %s", message, kept or "no model")
+
+    def current(self) -> LoadedModel:
+        """The model to serve now; Unavailable (503) when there is none."""
+        self.refresh()
+        model = self._model
+        if model is None:
+            reason = "no active model; retrain or activate one"
+            if self.last_error:
+                reason += f" ({self.last_error})"
+            raise Unavailable(reason)
+        return model

@@ -1,0 +1,255 @@
+"""Enqueueing work on RQ and reading its state back. Jobs are named by dotted path, so the
+service never imports the ``worker`` package (nor PyBullet).
+
+Jobs are stored with RQ's JSONSerializer (the workers use it too): arguments and results
+are plain JSON, and nothing read back from Redis is unpickled.
+
+A labelling request becomes one chunk job per ``label_chunk_rows`` grid rows and one
+aggregation job that depends on all of them (``allow_failure``: it runs even when a chunk
+failed for good, and reports which). See :mod:`worker.jobs` for the Redis layout.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import uuid
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from redis import Redis
+from rq import Queue, Retry
+from rq.exceptions import NoSuchJobError
+from rq.job import Dependency, Job, JobStatus
+from rq.serializers import JSONSerializer
+
+from ers.scene import Scene
+from model_store.labels import LabelNotFound, LabelStore, is_label_id, new_label_id
+from service.errors import NotFound
+from service.metrics import ServiceMetrics
+from service.schemas import JobInfo, LabelState, LabelStatus, Progress
+from service.settings import Settings
+
+LABEL_CHUNK_FUNC = "worker.jobs.label_chunk"
+LABEL_AGGREGATE_FUNC = "worker.jobs.aggregate_label"
+RETRAIN_FUNC = "worker.jobs.retrain"
+CHUNK_RETRIES = 3
+JOB_ID_RE = re.compile(r"^[A-Za-z0-9_-]{1,128}$")
+#: The extra keys a stored label document has beside ``LabelResult.to_json()``.
+_STORE_ONLY_KEYS = ("label_id", "created", "obstacle_count")
+
+
+def label_keys(label_id: str) -> dict[str, str]:
+    prefix = f"ers:label:{label_id}"
+    return {"meta": prefix, "chunks": f"{prefix}:chunks", "done": f"{prefix}:done"}
+
+
+def chunk_rows(ny: int, rows_per_chunk: int) -> list[list[int]]:
+    return [list(range(r, min(r + rows_per_chunk, ny))) for r in range(0, ny, rows_per_chunk)]
+
+
+def _iso(value: datetime | None) -> str | None:
+    return None if value is None else value.replace(tzinfo=value.tzinfo or UTC).isoformat()
+
+
+def _text(value: bytes | str) -> str:
+    return value.decode() if isinstance(value, bytes) else value
+
+
+def _last_line(text: str | None) -> str | None:
+    if not text:
+        return None
+    lines = [line for line in text.strip().splitlines() if line.strip()]
+    return lines[-1] if lines else None
+
+
+class JobQueue:
+    """The service side of the queue: submit labelling and retraining, report status."""
+
+    def __init__(
+        self, redis: Redis, settings: Settings, labels: LabelStore, metrics: ServiceMetrics
+    ) -> None:
+        self.redis = redis
+        self.settings = settings
+        self.labels = labels
+        self.metrics = metrics
+        self.queue = Queue(settings.queue_name, connection=redis, serializer=JSONSerializer)
+
+    # ------------------------------------------------------------------ labelling
+    def submit_label(self, scene: Scene) -> str:
+        s = self.settings
+        label_id = new_label_id()
+        keys = label_keys(label_id)
+        scene_json = scene.canonical_json()
+        chunks = {
+            f"r{rows[0]:03d}-{rows[-1]:03d}": rows
+            for rows in chunk_rows(scene.grid.ny, s.label_chunk_rows)
+        }
+        chunk_cells = {cid: len(rows) * scene.grid.nx for cid, rows in chunks.items()}
+        self.redis.hset(
+            keys["meta"],
+            mapping={
+                "status": LabelState.QUEUED.value,
+                "created": datetime.now(UTC).isoformat(timespec="seconds"),
+                "cells_total": str(scene.grid.nx * scene.grid.ny),
+                "chunk_cells": json.dumps(chunk_cells),
+                "aggregate_job": f"label-{label_id}-aggregate",
+            },
+        )
+        chunk_jobs: dict[str, str] = {}
+        for cid, rows in chunks.items():
+            job_id = f"label-{label_id}-{cid}"
+            self.queue.enqueue(
+                LABEL_CHUNK_FUNC,
+                args=(label_id, scene_json, rows, cid, keys),
+                job_id=job_id,
+                job_timeout=s.chunk_timeout_s,
+                retry=Retry(max=CHUNK_RETRIES),
+                result_ttl=s.job_result_ttl_s,
+                failure_ttl=s.job_result_ttl_s,
+                description=f"label {label_id} rows {rows[0]}..{rows[-1]}",
+            )
+            chunk_jobs[cid] = job_id
+        self.queue.enqueue(
+            LABEL_AGGREGATE_FUNC,
+            args=(label_id, scene_json, chunk_jobs, keys, str(self.labels.root.resolve())),
+            job_id=f"label-{label_id}-aggregate",
+            depends_on=Dependency(jobs=list(chunk_jobs.values()), allow_failure=True),
+            job_timeout=s.aggregate_timeout_s,
+            retry=Retry(max=CHUNK_RETRIES),
+            result_ttl=s.job_result_ttl_s,
+            failure_ttl=s.job_result_ttl_s,
+            description=f"label {label_id}: merge {len(chunk_jobs)} chunks",
+        )
+        self.metrics.jobs_enqueued.labels("label_chunk").inc(len(chunk_jobs))
+        self.metrics.jobs_enqueued.labels("label_aggregate").inc()
+        return label_id
+
+    def label_status(self, label_id: str) -> LabelStatus:
+        if not is_label_id(label_id):
+            raise NotFound(f"no labelling request {label_id!r} (ids are 32 hex digits)")
+        keys = label_keys(label_id)
+        meta = {_text(k): _text(v) for k, v in self.redis.hgetall(keys["meta"]).items()}
+        if not meta:
+            return self._stored_status(label_id)
+        chunk_cells: dict[str, int] = json.loads(meta.get("chunk_cells", "{}"))
+        total = int(meta.get("cells_total", "0"))
+        done_ids = {_text(m) for m in self.redis.smembers(keys["done"])}
+        done = sum(chunk_cells.get(cid, 0) for cid in done_ids)
+        status = meta.get("status", LabelState.QUEUED.value)
+        error = meta.get("error") or None
+        if status not in (LabelState.FINISHED.value, LabelState.FAILED.value):
+            agg_error = self._aggregate_failure(meta.get("aggregate_job", ""))
+            if agg_error is not None:
+                status, error = LabelState.FAILED.value, agg_error
+            elif "started_at" in meta:
+                status = LabelState.STARTED.value
+        result = None
+        if status == LabelState.FINISHED.value:
+            try:
+                result = self._result(label_id)
+            except LabelNotFound:
+                status, error = LabelState.FAILED.value, "finished, but the result file is gone"
+        return LabelStatus(
+            id=label_id,
+            status=LabelState(status),
+            progress=Progress(
+                cells_done=done, cells_total=total, fraction=round(done / total, 4) if total else 0
+            ),
+            created=meta.get("created"),
+            error=error,
+            result=result,
+        )
+
+    def _aggregate_failure(self, job_id: str) -> str | None:
+        if not job_id:
+            return None
+        try:
+            job = Job.fetch(job_id, connection=self.redis, serializer=JSONSerializer)
+        except NoSuchJobError:
+            return None
+        if job.get_status() != JobStatus.FAILED:
+            return None
+        result = job.latest_result()
+        reason = _last_line(result.exc_string if result else None) or "unknown error"
+        return f"merging the chunks failed: {reason}"
+
+    def _result(self, label_id: str) -> dict[str, Any]:
+        doc = self.labels.read(label_id)
+        return {k: v for k, v in doc.items() if k not in _STORE_ONLY_KEYS}
+
+    def _stored_status(self, label_id: str) -> LabelStatus:
+        """A label whose Redis keys expired (or were written by another deployment)."""
+        if not self.labels.exists(label_id):
+            raise NotFound(f"no labelling request {label_id!r}")
+        doc = self.labels.read(label_id)
+        cells = sum(len(row) for row in doc.get("ers", []))
+        return LabelStatus(
+            id=label_id,
+            status=LabelState.FINISHED,
+            progress=Progress(cells_done=cells, cells_total=cells, fraction=1.0),
+            created=doc.get("created"),
+            result={k: v for k, v in doc.items() if k not in _STORE_ONLY_KEYS},
+        )
+
+    # ------------------------------------------------------------------ retraining
+    def submit_retrain(self, activation: str) -> str:
+        s = self.settings
+        job_id = f"retrain-{uuid.uuid4().hex}"
+        datasets: Path | None = s.datasets_dir
+        self.queue.enqueue(
+            RETRAIN_FUNC,
+            args=(
+                str(s.data_dir.resolve()),
+                None if datasets is None else str(datasets.resolve()),
+                s.retrain_trees,
+                activation,
+            ),
+            job_id=job_id,
+            job_timeout=s.retrain_timeout_s,
+            result_ttl=s.job_result_ttl_s,
+            failure_ttl=s.job_result_ttl_s,
+            description=f"retrain ({s.retrain_trees} trees, activation {activation})",
+        )
+        self.metrics.jobs_enqueued.labels("retrain").inc()
+        return job_id
+
+    # ------------------------------------------------------------------ any job
+    def job_info(self, job_id: str) -> JobInfo:
+        if not JOB_ID_RE.fullmatch(job_id):
+            raise NotFound(f"no job {job_id!r}")
+        try:
+            job = Job.fetch(job_id, connection=self.redis, serializer=JSONSerializer)
+        except NoSuchJobError:
+            raise NotFound(f"no job {job_id!r}") from None
+        status = job.get_status()
+        result: Any = None
+        error = None
+        if status == JobStatus.FINISHED:
+            result = job.return_value()
+        elif status == JobStatus.FAILED:
+            latest = job.latest_result()
+            error = _last_line(latest.exc_string if latest else None) or "unknown error"
+        progress = job.meta.get("progress")
+        return JobInfo(
+            id=job.id,
+            status=status.value,
+            function=job.func_name,
+            enqueued_at=_iso(job.enqueued_at),
+            started_at=_iso(job.started_at),
+            ended_at=_iso(job.ended_at),
+            progress=None if progress is None else str(progress),
+            result=result,
+            error=error,
+        )
+
+    def job_counts(self) -> dict[str, int]:
+        q = self.queue
+        return {
+            "queued": q.count,
+            "started": q.started_job_registry.count,
+            "deferred": q.deferred_job_registry.count,
+            "finished": q.finished_job_registry.count,
+            "failed": q.failed_job_registry.count,
+        }

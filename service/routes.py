@@ -1,0 +1,341 @@
+"""HTTP routes. Each has an explicit ``name``, which is also its OpenAPI operation id."""
+
+from __future__ import annotations
+
+import hmac
+import json
+from typing import Annotated
+
+from fastapi import APIRouter, Body, Depends, Header, Request, Response, status
+
+from ers.estimation import estimate_document
+from ers.plot import render
+from ers.scene import Scene
+from model_store import Manifest
+from service.app import ServiceState
+from service.errors import Forbidden, NotFound, Unauthorized, Unavailable, UnsupportedMediaType
+from service.queue import JobQueue
+from service.schemas import (
+    EstimateRequest,
+    EstimateResponse,
+    Health,
+    JobAccepted,
+    JobInfo,
+    LabelAccepted,
+    LabelList,
+    LabelState,
+    LabelStatus,
+    LabelSummary,
+    ModelInfo,
+    ModelList,
+    RetrainRequest,
+)
+
+PNG = "image/png"
+JSON = "application/json"
+
+
+# --- dependencies -----------------------------------------------------------------------
+def get_state(request: Request) -> ServiceState:
+    state: ServiceState = request.app.state.ers
+    return state
+
+
+StateDep = Annotated[ServiceState, Depends(get_state)]
+
+
+def get_jobs(state: StateDep) -> JobQueue:
+    if state.jobs is None:
+        raise Unavailable("no job queue: ERS_REDIS_URL is not set (or use `ers serve`)")
+    return state.jobs
+
+
+JobsDep = Annotated[JobQueue, Depends(get_jobs)]
+
+
+def require_json(request: Request) -> None:
+    """415 unless the body is declared as JSON (``application/json`` or ``*/*+json``)."""
+    ctype = request.headers.get("content-type", "")
+    media = ctype.split(";", 1)[0].strip().lower()
+    if media == JSON or (media.startswith("application/") and media.endswith("+json")):
+        return
+    shown = media or "none"
+    raise UnsupportedMediaType(
+        f"request body must be JSON: send 'Content-Type: application/json' (got {shown})"
+    )
+
+
+def require_admin(
+    state: StateDep,
+    x_admin_token: Annotated[str | None, Header(description="the admin token")] = None,
+) -> None:
+    """Admin routes: 403 when no token is configured (routes off), 401 missing, 403 wrong."""
+    expected = state.settings.admin_token
+    if expected is None:
+        raise Forbidden("admin routes are disabled: set ERS_ADMIN_TOKEN on the server")
+    if x_admin_token is None or x_admin_token == "":
+        raise Unauthorized(
+            "admin route: send the admin token in the X-Admin-Token header",
+            headers={"WWW-Authenticate": "X-Admin-Token"},
+        )
+    if not hmac.compare_digest(
+        x_admin_token.encode("utf-8"), expected.get_secret_value().encode("utf-8")
+    ):
+        raise Forbidden("admin route: the X-Admin-Token header is not the configured token")
+
+
+JsonBody = Depends(require_json)
+Admin = Depends(require_admin)
+
+
+def wants_png(accept: str | None) -> bool:
+    """Whether the Accept header prefers ``image/png`` over ``application/json``."""
+    if not accept:
+        return False
+    png_q = json_q = 0.0
+    for part in accept.split(","):
+        fields = [f.strip() for f in part.split(";")]
+        media = fields[0].lower()
+        q = 1.0
+        for param in fields[1:]:
+            if param.startswith("q="):
+                try:
+                    q = float(param[2:])
+                except ValueError:
+                    q = 0.0
+        if media == PNG:
+            png_q = max(png_q, q)
+        elif media == "image/*":
+            png_q = max(png_q, q * 0.99)
+        if media == JSON:
+            json_q = max(json_q, q)
+        elif media in ("application/*", "*/*"):
+            json_q = max(json_q, q * 0.99)
+    return png_q > json_q
+
+
+router = APIRouter()
+
+
+# --- estimate ---------------------------------------------------------------------------
+@router.post(
+    "/v1/estimate",
+    name="estimate",
+    tags=["estimate"],
+    dependencies=[JsonBody],
+    response_model=EstimateResponse,
+    responses={
+        200: {"content": {PNG: {}}, "description": "JSON estimate, or a PNG heatmap"},
+        415: {"description": "body is not JSON"},
+        422: {"description": "invalid scene; the message names the field"},
+        503: {"description": "no active model"},
+    },
+    summary="Estimated ERS grid, uncertainty and recommended base pose",
+)
+def estimate(
+    state: StateDep,
+    body: Annotated[EstimateRequest, Body()],
+    accept: Annotated[str | None, Header()] = None,
+) -> Response:
+    model = state.models.current()
+    scene = body.to_scene()
+    doc = estimate_document(
+        model.estimator,
+        scene,
+        top_k=body.top_k,
+        current_xy=body.current_position,
+        model_version=model.manifest.version,
+    )
+    if wants_png(accept):
+        doc["scene"] = scene.to_json_dict()
+        with state.png_lock:
+            png = render(doc, title=f"Estimated ERS (model {model.manifest.version})")
+        return Response(png, media_type=PNG)
+    text = json.dumps(doc, separators=(",", ":"), allow_nan=False)
+    return Response(text, media_type=JSON)
+
+
+# --- labels -----------------------------------------------------------------------------
+@router.post(
+    "/v1/labels",
+    name="create_label",
+    tags=["labels"],
+    status_code=status.HTTP_202_ACCEPTED,
+    dependencies=[JsonBody],
+    response_model=LabelAccepted,
+    summary="Queue a scene for exact labelling on the workers",
+)
+def create_label(jobs: JobsDep, scene: Annotated[Scene, Body()]) -> LabelAccepted:
+    label_id = jobs.submit_label(scene)
+    return LabelAccepted(id=label_id, status=LabelState.QUEUED)
+
+
+@router.get(
+    "/v1/labels",
+    name="list_labels",
+    tags=["labels"],
+    response_model=LabelList,
+    summary="Labelled scenes in the dataset store",
+)
+def list_labels(state: StateDep) -> LabelList:
+    return LabelList(
+        labels=[
+            LabelSummary(id=s.id, obstacle_count=s.obstacle_count, created=s.created)
+            for s in state.labels.summaries()
+        ]
+    )
+
+
+@router.get(
+    "/v1/labels/{label_id}",
+    name="get_label",
+    tags=["labels"],
+    response_model=LabelStatus,
+    responses={404: {"description": "unknown label id"}},
+    summary="Status, progress and (when finished) the exact label",
+)
+def get_label(jobs: JobsDep, label_id: str) -> LabelStatus:
+    return jobs.label_status(label_id)
+
+
+# --- jobs and models --------------------------------------------------------------------
+@router.post(
+    "/v1/admin/retrain",
+    name="retrain",
+    tags=["admin"],
+    status_code=status.HTTP_202_ACCEPTED,
+    dependencies=[Admin],
+    response_model=JobAccepted,
+    summary="Queue retraining on the datasets plus the labels store",
+)
+def retrain(jobs: JobsDep, body: Annotated[RetrainRequest | None, Body()] = None) -> JobAccepted:
+    activation = body.activation if body is not None else "if_not_worse"
+    return JobAccepted(id=jobs.submit_retrain(activation), status="queued")
+
+
+@router.get(
+    "/v1/jobs/{job_id}",
+    name="get_job",
+    tags=["jobs"],
+    response_model=JobInfo,
+    responses={404: {"description": "unknown job id"}},
+    summary="Status and result of a queued job",
+)
+def get_job(jobs: JobsDep, job_id: str) -> JobInfo:
+    return jobs.job_info(job_id)
+
+
+def _model_info(manifest: Manifest, active: str | None) -> ModelInfo:
+    return ModelInfo(
+        version=manifest.version,
+        arm=manifest.arm,
+        created=manifest.created,
+        sha256=manifest.sha256,
+        size_bytes=manifest.size_bytes,
+        active=manifest.version == active,
+        fields=dict(manifest.fields),
+    )
+
+
+@router.get("/v1/models", name="list_models", tags=["models"], response_model=ModelList)
+def list_models(state: StateDep) -> ModelList:
+    active = state.store.active_version()
+    return ModelList(
+        active=active, models=[_model_info(m, active) for m in state.store.list_versions()]
+    )
+
+
+@router.get(
+    "/v1/models/active",
+    name="get_active_model",
+    tags=["models"],
+    response_model=ModelInfo,
+    responses={404: {"description": "no active model"}},
+)
+def get_active_model(state: StateDep) -> ModelInfo:
+    active = state.store.active_version()
+    if active is None:
+        raise NotFound("no active model; retrain or activate one")
+    return _model_info(state.store.get_manifest(active), active)
+
+
+@router.post(
+    "/v1/admin/models/{version}/activate",
+    name="activate_model",
+    tags=["admin"],
+    dependencies=[Admin],
+    response_model=ModelInfo,
+    responses={404: {"description": "unknown version"}},
+    summary="Make a version active (activating an older one is a rollback)",
+)
+def activate_model(state: StateDep, version: str) -> ModelInfo:
+    manifest = state.store.activate(version)
+    state.models.refresh(force=True)
+    return _model_info(manifest, manifest.version)
+
+
+@router.post(
+    "/v1/admin/models/rollback",
+    name="rollback_model",
+    tags=["admin"],
+    dependencies=[Admin],
+    response_model=ModelInfo,
+    responses={409: {"description": "no earlier version to roll back to"}},
+    summary="Re-activate the version that was active before the current one",
+)
+def rollback_model(state: StateDep) -> ModelInfo:
+    version = state.store.rollback()
+    state.models.refresh(force=True)
+    return _model_info(state.store.get_manifest(version), version)
+
+
+# --- operations -------------------------------------------------------------------------
+@router.get("/healthz", name="healthz", tags=["operations"], response_model=Health)
+def healthz() -> Health:
+    return Health(status="ok")
+
+
+@router.get(
+    "/readyz",
+    name="readyz",
+    tags=["operations"],
+    response_model=Health,
+    responses={503: {"model": Health, "description": "not ready, with the reason"}},
+)
+def readyz(state: StateDep, response: Response) -> Health:
+    from redis.exceptions import RedisError
+
+    checks: dict[str, str] = {}
+    state.models.refresh()
+    loaded = state.models.loaded
+    if loaded is None:
+        checks["model"] = "no active model; retrain or activate one" + (
+            f" ({state.models.last_error})" if state.models.last_error else ""
+        )
+    else:
+        checks["model"] = f"ok ({loaded.manifest.version})"
+    if state.redis is None:
+        checks["redis"] = "not configured (ERS_REDIS_URL)"
+    else:
+        try:
+            state.redis.ping()
+            checks["redis"] = "ok"
+        except RedisError as exc:
+            checks["redis"] = f"unreachable: {type(exc).__name__}: {exc}"
+    ready = all(v.startswith("ok") for v in checks.values())
+    if not ready:
+        response.status_code = status.HTTP_503_SERVICE_UNAVAILABLE
+    return Health(status="ready" if ready else "not ready", checks=checks)
+
+
+@router.get(
+    "/metrics",
+    name="metrics",
+    tags=["operations"],
+    response_class=Response,
+    responses={200: {"content": {"text/plain": {}}, "description": "Prometheus text format"}},
+)
+def metrics(state: StateDep) -> Response:
+    from prometheus_client import CONTENT_TYPE_LATEST
+
+    return Response(state.metrics.render(), media_type=CONTENT_TYPE_LATEST)

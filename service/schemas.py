@@ -1,0 +1,170 @@
+"""Request and response models of the HTTP API (the contract, kept apart from storage)."""
+
+from __future__ import annotations
+
+import math
+from enum import StrEnum
+from typing import Annotated, Any
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic_core import PydanticCustomError
+
+from ers.estimation import DEFAULT_TOP_K
+from ers.placement import MAX_TOP_K
+from ers.scene import MAX_POSITION_M, Scene, Vec2
+
+# --- estimate ---------------------------------------------------------------------------
+
+
+class EstimateRequest(Scene):
+    """A scene (target, obstacles, table, base_z, grid) plus where the wheelchair is now.
+
+    Strict like :class:`ers.scene.Scene`: unknown fields, NaN and Infinity are refused.
+    """
+
+    current_position: Vec2 | None = None  # m, (x, y) of the wheelchair's arm base now
+    top_k: Annotated[int, Field(ge=1, le=MAX_TOP_K)] = DEFAULT_TOP_K
+
+    @field_validator("current_position")
+    @classmethod
+    def _position_in_range(cls, value: tuple[float, float] | None) -> tuple[float, float] | None:
+        if value is not None and math.hypot(*value) > MAX_POSITION_M:
+            raise PydanticCustomError(
+                "position_too_far",
+                "position is more than {limit} m from the origin",
+                {"limit": MAX_POSITION_M},
+            )
+        return value
+
+    def to_scene(self) -> Scene:
+        """The scene part (already validated by this model's own validators)."""
+        return Scene.model_construct(
+            target=self.target,
+            obstacles=list(self.obstacles),
+            table=self.table,
+            base_z=self.base_z,
+            grid=self.grid,
+        )
+
+
+class BestPose(BaseModel):
+    x: float = Field(description="m")
+    y: float = Field(description="m")
+    ers: float
+
+
+class Candidate(BaseModel):
+    x: float = Field(description="m")
+    y: float = Field(description="m")
+    ers: float
+    std: float
+    score: float
+    row: int
+    col: int
+
+
+class EstimateResponse(BaseModel):
+    x: list[float] = Field(description="cell-centre x coordinates (m), nx values")
+    y: list[float] = Field(description="cell-centre y coordinates (m), ny values")
+    ers: list[list[float]] = Field(description="estimated ERS, ny rows of nx values")
+    std: list[list[float]] = Field(description="spread across trees, ny rows of nx values")
+    best: BestPose | None = Field(description="recommended base position; null if none")
+    candidates: list[Candidate] = Field(description="top-k base positions, best first")
+    model_version: str | None
+    elapsed_ms: float = Field(description="estimation time (ms)")
+    warnings: list[str]
+
+
+# --- labels -----------------------------------------------------------------------------
+
+
+class LabelState(StrEnum):
+    QUEUED = "queued"
+    STARTED = "started"
+    FINISHED = "finished"
+    FAILED = "failed"
+
+
+class LabelAccepted(BaseModel):
+    id: str
+    status: LabelState
+
+
+class Progress(BaseModel):
+    cells_done: int
+    cells_total: int
+    fraction: float
+
+
+class LabelStatus(BaseModel):
+    id: str
+    status: LabelState
+    progress: Progress
+    created: str | None = None
+    error: str | None = Field(default=None, description="why it failed (status failed)")
+    result: dict[str, Any] | None = Field(
+        default=None, description="the exact label, as `ers label` writes it (status finished)"
+    )
+
+
+class LabelSummary(BaseModel):
+    id: str
+    obstacle_count: int
+    created: str
+
+
+class LabelList(BaseModel):
+    labels: list[LabelSummary]
+
+
+# --- jobs and models --------------------------------------------------------------------
+
+
+class RetrainRequest(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True)
+
+    activation: Annotated[
+        str,
+        Field(
+            pattern="^(if_not_worse|always|never)$",
+            description="activate the new version: if not worse than the active (default), "
+            "always, or never",
+        ),
+    ] = "if_not_worse"
+
+
+class JobAccepted(BaseModel):
+    id: str
+    status: str
+
+
+class JobInfo(BaseModel):
+    id: str
+    status: str = Field(description="queued, started, deferred, finished, failed, ...")
+    function: str | None
+    enqueued_at: str | None
+    started_at: str | None
+    ended_at: str | None
+    progress: str | None = None
+    result: Any = None
+    error: str | None = None
+
+
+class ModelInfo(BaseModel):
+    version: str
+    arm: str
+    created: str
+    sha256: str
+    size_bytes: int
+    active: bool
+    fields: dict[str, Any] = Field(description="training data, features, metrics, ...")
+
+
+class ModelList(BaseModel):
+    active: str | None
+    models: list[ModelInfo]
+
+
+class Health(BaseModel):
+    status: str
+    checks: dict[str, str] = {}

@@ -1,0 +1,91 @@
+"""Service settings, read from ``ERS_*`` environment variables by pydantic-settings.
+
+Nothing here is built at import time: call ``Settings()`` (or pass values explicitly) and
+hand the object to :func:`service.app.create_app`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+from pydantic import Field, SecretStr, field_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+MIB = 1024 * 1024  # bytes
+
+DEFAULT_MAX_BODY_BYTES = 1 * MIB  # bytes, largest accepted request body
+DEFAULT_QUEUE = "ers"
+DEFAULT_LABEL_CHUNK_ROWS = 2  # grid rows per labelling chunk job
+DEFAULT_CHUNK_TIMEOUT_S = 1800  # s, one chunk job (a few rows; the planner budget is counts)
+DEFAULT_AGGREGATE_TIMEOUT_S = 3600  # s, may compute a new target's empty-scene label
+DEFAULT_RETRAIN_TIMEOUT_S = 3 * 3600  # s
+DEFAULT_JOB_RESULT_TTL_S = 7 * 24 * 3600  # s, how long finished jobs stay queryable
+DEFAULT_MODEL_CHECK_INTERVAL_S = 1.0  # s, between checks of the ACTIVE model pointer
+DEFAULT_RETRAIN_TREES = 200  # trees in a retrained model (DESIGN section 4)
+
+
+def _repo_datasets() -> Path | None:
+    """The repository's ``datasets/`` folder when running from a checkout, else None."""
+    candidate = Path(__file__).resolve().parent.parent / "datasets"
+    return candidate if candidate.is_dir() else None
+
+
+class Settings(BaseSettings):
+    """Configuration of the API and of the jobs it enqueues.
+
+    Attributes
+    ----------
+    data_dir:
+        Holds ``models/`` (the model store), ``labels/`` (labelled scenes posted to the
+        service) and ``redis/`` (the embedded Redis's append-only file).
+    redis_url:
+        Redis used as the job queue; None means ``serve`` starts a private one (and a
+        bare ``create_app`` answers 503 on queue routes).
+    admin_token:
+        Value expected in the ``X-Admin-Token`` header; None disables the admin routes.
+    datasets_dir:
+        Committed datasets: ``train/``, ``eval/`` and ``empty/scene-0000.json``.
+    """
+
+    model_config = SettingsConfigDict(env_prefix="ERS_", extra="ignore")
+
+    data_dir: Path = Path("./data")
+    redis_url: SecretStr | None = None
+    admin_token: SecretStr | None = None
+    datasets_dir: Path | None = Field(default_factory=_repo_datasets)
+    max_body_bytes: Annotated[int, Field(ge=1024, le=64 * MIB)] = DEFAULT_MAX_BODY_BYTES
+    queue_name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]{1,64}$")] = DEFAULT_QUEUE
+    label_chunk_rows: Annotated[int, Field(ge=1, le=200)] = DEFAULT_LABEL_CHUNK_ROWS
+    chunk_timeout_s: Annotated[int, Field(ge=10)] = DEFAULT_CHUNK_TIMEOUT_S
+    aggregate_timeout_s: Annotated[int, Field(ge=10)] = DEFAULT_AGGREGATE_TIMEOUT_S
+    retrain_timeout_s: Annotated[int, Field(ge=10)] = DEFAULT_RETRAIN_TIMEOUT_S
+    job_result_ttl_s: Annotated[int, Field(ge=60)] = DEFAULT_JOB_RESULT_TTL_S
+    model_check_interval_s: Annotated[float, Field(ge=0.0, le=3600.0)] = (
+        DEFAULT_MODEL_CHECK_INTERVAL_S
+    )
+    retrain_trees: Annotated[int, Field(ge=1, le=2000)] = DEFAULT_RETRAIN_TREES
+
+    @field_validator("admin_token")
+    @classmethod
+    def _token_not_trivial(cls, value: SecretStr | None) -> SecretStr | None:
+        if value is not None and value.get_secret_value() == "":
+            return None  # ERS_ADMIN_TOKEN= (empty) means "no token": admin routes off
+        if value is not None and len(value.get_secret_value()) < 16:
+            raise ValueError("ERS_ADMIN_TOKEN must be at least 16 characters long")
+        return value
+
+    @property
+    def models_dir(self) -> Path:
+        return self.data_dir / "models"
+
+    @property
+    def labels_dir(self) -> Path:
+        return self.data_dir / "labels"
+
+    @property
+    def redis_dir(self) -> Path:
+        return self.data_dir / "redis"
+
+    def redis_url_value(self) -> str | None:
+        return None if self.redis_url is None else self.redis_url.get_secret_value()

@@ -1,0 +1,152 @@
+"""Fixtures of the service and worker tests: a real redis-server of our own (never the
+machine's 6379), a tiny dataset, a tiny trained model, and real RQ worker processes."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from redis import Redis
+
+from service.embedded_redis import EmbeddedRedis, find_redis_server
+from service.settings import Settings
+
+REPO = Path(__file__).resolve().parents[2]
+ADMIN_TOKEN = "test-admin-token-0123456789"
+#: A small scene for labelling: 4 x 4 cells over x 0.2..0.8 m, y -0.3..0.3 m.
+SMALL_SCENE: dict[str, Any] = {
+    "obstacles": [{"center": [0.45, 0.25, 0.1], "size": [0.15, 0.15, 0.2], "yaw": 0.3}],
+    "grid": {"x_min": 0.2, "x_max": 0.8, "y_min": -0.3, "y_max": 0.3, "nx": 4, "ny": 4},
+}
+ESTIMATE_SCENE: dict[str, Any] = {
+    "obstacles": [{"center": [0.3, 0.2, 0.1], "size": [0.2, 0.2, 0.2], "yaw": 0.5}],
+    "table": {"center": [0.0, 0.45], "size": [2.0, 1.0]},
+    "grid": {"nx": 20, "ny": 20},
+}
+
+
+@pytest.fixture(scope="session")
+def redis_server() -> Iterator[EmbeddedRedis]:
+    """A private redis-server on a free loopback port, nothing persisted."""
+    try:
+        find_redis_server()
+    except RuntimeError as exc:
+        pytest.fail(str(exc))
+    with EmbeddedRedis(None) as server:
+        yield server
+
+
+@pytest.fixture
+def redis_url(redis_server: EmbeddedRedis) -> Iterator[str]:
+    """The private Redis, flushed before and after each test."""
+    conn = Redis.from_url(redis_server.url)
+    conn.flushall()
+    try:
+        yield redis_server.url
+    finally:
+        conn.flushall()
+        conn.close()
+
+
+@pytest.fixture(scope="session")
+def datasets_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A tiny copy of the committed datasets: 3 training scenes, 2 evaluation scenes, and
+    the empty-scene label (the committed one; computed if it is missing)."""
+    root = tmp_path_factory.mktemp("datasets")
+    src = sorted((REPO / "datasets" / "train").glob("scene-*.json"))
+    if len(src) < 5:
+        pytest.fail("datasets/train needs at least 5 labelled scenes for these tests")
+    (root / "train").mkdir()
+    (root / "eval").mkdir()
+    for i, path in enumerate(src[:3]):
+        shutil.copy(path, root / "train" / f"scene-{i:04d}.json")
+    for i, path in enumerate(src[3:5]):
+        shutil.copy(path, root / "eval" / f"scene-{i:04d}.json")
+    empty = REPO / "datasets" / "empty" / "scene-0000.json"
+    if empty.exists():
+        (root / "empty").mkdir()
+        shutil.copy(empty, root / "empty" / "scene-0000.json")
+    else:
+        from ers.training import write_empty_label
+
+        write_empty_label(root, processes=1)
+    return root
+
+
+@pytest.fixture(scope="session")
+def model_template(tmp_path_factory: pytest.TempPathFactory, datasets_dir: Path) -> Path:
+    """A data dir whose model store holds one active 10-tree model."""
+    from model_store import ModelStore
+    from worker.retrain import train_and_publish_trees
+
+    data = tmp_path_factory.mktemp("data-with-model")
+    train_and_publish_trees(
+        ModelStore(data / "models"),
+        [datasets_dir / "train"],
+        datasets_dir / "eval",
+        datasets_root=datasets_dir,
+        n_estimators=10,
+        activation="always",
+    )
+    return data
+
+
+@pytest.fixture
+def data_dir(tmp_path: Path, model_template: Path) -> Path:
+    """A fresh data dir (own copy) with one active model."""
+    dest = tmp_path / "data"
+    shutil.copytree(model_template, dest)
+    return dest
+
+
+def make_settings(data_dir: Path, datasets_dir: Path, **overrides: Any) -> Settings:
+    values: dict[str, Any] = {
+        "data_dir": data_dir,
+        "datasets_dir": datasets_dir,
+        "admin_token": ADMIN_TOKEN,
+        "retrain_trees": 10,
+        "model_check_interval_s": 0.0,
+    }
+    values.update(overrides)
+    return Settings(**values)
+
+
+def run_workers(redis_url: str, n: int = 2, timeout_s: float = 180.0) -> None:
+    """Run ``n`` real RQ workers (worker.run_burst, fork per job) in child processes
+    until the queue is empty."""
+    env = dict(os.environ)
+    env.setdefault("ERS_CACHE_DIR", str(REPO / ".cache" / "ers"))
+    code = "import sys; from worker import run_burst; run_burst(sys.argv[1])"
+    procs = [
+        subprocess.Popen([sys.executable, "-c", code, redis_url], cwd=REPO, env=env)
+        for _ in range(n)
+    ]
+    for proc in procs:
+        try:
+            proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+            pytest.fail(f"burst worker did not finish within {timeout_s} s")
+        assert proc.returncode == 0
+
+
+def start_workers(redis_url: str, n: int = 2) -> list[subprocess.Popen[bytes]]:
+    """Like :func:`run_workers` but returns at once (the caller waits)."""
+    env = dict(os.environ)
+    env.setdefault("ERS_CACHE_DIR", str(REPO / ".cache" / "ers"))
+    code = "import sys; from worker import run_burst; run_burst(sys.argv[1])"
+    return [
+        subprocess.Popen([sys.executable, "-c", code, redis_url], cwd=REPO, env=env)
+        for _ in range(n)
+    ]
+
+
+def admin() -> dict[str, str]:
+    return {"X-Admin-Token": ADMIN_TOKEN}

@@ -1,0 +1,356 @@
+"""HTTP API through TestClient: estimates, validation, limits, auth, models, health."""
+
+from __future__ import annotations
+
+import copy
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+from fastapi.testclient import TestClient
+
+from model_store import ModelStore
+from service.app import create_app
+from tests.service.conftest import ESTIMATE_SCENE, admin, make_settings
+
+
+def client(data_dir: Path, datasets_dir: Path, **overrides: Any) -> TestClient:
+    app = create_app(make_settings(data_dir, datasets_dir, **overrides))
+    return TestClient(app, raise_server_exceptions=False)
+
+
+@pytest.fixture
+def api(data_dir: Path, datasets_dir: Path) -> TestClient:
+    return client(data_dir, datasets_dir)
+
+
+def scene(**changes: Any) -> dict[str, Any]:
+    doc = copy.deepcopy(ESTIMATE_SCENE)
+    doc.update(changes)
+    return doc
+
+
+# --- estimate ---------------------------------------------------------------------------
+def test_estimate_returns_grid_best_pose_and_model_version(api: TestClient, data_dir: Path):
+    r = api.post("/v1/estimate", json=scene(current_position=[0.5, -0.5], top_k=3))
+    assert r.status_code == 200, r.text
+    doc = r.json()
+    assert len(doc["x"]) == 20 and len(doc["y"]) == 20
+    assert len(doc["ers"]) == 20 and all(len(row) == 20 for row in doc["ers"])
+    assert len(doc["std"]) == 20
+    assert len(doc["candidates"]) == 3
+    assert doc["best"] is not None and set(doc["best"]) == {"x", "y", "ers"}
+    assert doc["model_version"] == ModelStore(data_dir / "models").active_version()
+    assert doc["elapsed_ms"] > 0
+
+
+def test_estimate_png(api: TestClient):
+    r = api.post("/v1/estimate", json=scene(), headers={"Accept": "image/png"})
+    assert r.status_code == 200
+    assert r.headers["content-type"] == "image/png"
+    assert r.content.startswith(b"\x89PNG\r\n\x1a\n")
+    # JSON stays the default, and wins a tie
+    r = api.post("/v1/estimate", json=scene(), headers={"Accept": "application/json, image/png"})
+    assert r.headers["content-type"].startswith("application/json")
+
+
+@pytest.mark.parametrize(
+    ("body", "field"),
+    [
+        ('{"base_z": NaN}', "base_z"),
+        (
+            '{"obstacles": [{"center": [0.3, 0.2, Infinity], "size": [0.1, 0.1, 0.1]}]}',
+            "obstacles.0.center.2",
+        ),
+        ('{"colour": "red"}', "colour"),
+        ('{"grid": {"nx": 201, "ny": 20}}', "grid.nx"),
+        ('{"top_k": 0}', "top_k"),
+        ('{"top_k": 101}', "top_k"),
+        ('{"current_position": [0.1]}', "current_position"),
+        ('{"target": {"radius": "0.04"}}', "target.radius"),
+    ],
+)
+def test_estimate_422_names_the_field(api: TestClient, body: str, field: str):
+    r = api.post("/v1/estimate", content=body, headers={"Content-Type": "application/json"})
+    assert r.status_code == 422, r.text
+    doc = r.json()
+    assert doc["error"] == "invalid_request"
+    assert any(e["field"].startswith(field) for e in doc["errors"]), doc
+    assert field in doc["detail"]
+
+
+def test_estimate_422_obstacle_in_target(api: TestClient):
+    bad = scene(obstacles=[{"center": [0.0, 0.0, 0.1], "size": [0.2, 0.2, 0.2]}])
+    r = api.post("/v1/estimate", json=bad)
+    assert r.status_code == 422
+    assert "obstacles.0" in r.json()["detail"]
+
+
+def test_estimate_malformed_json_is_422(api: TestClient):
+    r = api.post("/v1/estimate", content="{", headers={"Content-Type": "application/json"})
+    assert r.status_code == 422
+
+
+def test_body_over_limit_is_413(data_dir: Path, datasets_dir: Path):
+    api = client(data_dir, datasets_dir, max_body_bytes=4096)
+    big = json.dumps(scene(padding="x" * 5000))
+    r = api.post("/v1/estimate", content=big, headers={"Content-Type": "application/json"})
+    assert r.status_code == 413
+    assert "ERS_MAX_BODY_BYTES" in r.json()["detail"]
+
+    def chunks():  # no Content-Length: the limit applies while streaming
+        yield b'{"padding": "'
+        for _ in range(10):
+            yield b"x" * 1024
+        yield b'"}'
+
+    r = api.post("/v1/estimate", content=chunks(), headers={"Content-Type": "application/json"})
+    assert r.status_code == 413
+
+
+@pytest.mark.parametrize("ctype", ["text/plain", "application/x-www-form-urlencoded", None])
+def test_wrong_content_type_is_415(api: TestClient, ctype: str | None):
+    headers = {} if ctype is None else {"Content-Type": ctype}
+    r = api.post("/v1/estimate", content=json.dumps(scene()), headers=headers)
+    assert r.status_code == 415
+    assert "application/json" in r.json()["detail"]
+
+
+def test_no_active_model(tmp_path: Path, datasets_dir: Path):
+    api = client(tmp_path / "empty-data", datasets_dir)
+    r = api.post("/v1/estimate", json=scene())
+    assert r.status_code == 503
+    assert "no active model; retrain or activate one" in r.json()["detail"]
+    r = api.get("/readyz")
+    assert r.status_code == 503
+    assert "no active model" in r.json()["checks"]["model"]
+    assert api.get("/v1/models/active").status_code == 404
+    assert api.get("/healthz").status_code == 200
+
+
+def test_unexpected_error_gives_500_without_trace(api: TestClient, monkeypatch):
+    import service.routes
+
+    def boom(*_a: Any, **_k: Any) -> Any:
+        raise RuntimeError("secret internals at /srv/x.py line 3")
+
+    monkeypatch.setattr(service.routes, "estimate_document", boom)
+    r = api.post("/v1/estimate", json=scene())
+    assert r.status_code == 500
+    assert r.json() == {
+        "error": "internal_error",
+        "detail": "internal server error; see the service log",
+    }
+    assert "Traceback" not in r.text and "secret" not in r.text
+
+
+# --- models and hot reload --------------------------------------------------------------
+def _publish_copy(store: ModelStore) -> str:
+    data, manifest = store.load_artifact()
+    return store.publish(data, dict(manifest.fields)).version
+
+
+def test_models_list_activate_rollback_and_hot_reload(api: TestClient, data_dir: Path):
+    store = ModelStore(data_dir / "models")
+    first = store.active_version()
+    assert api.post("/v1/estimate", json=scene()).json()["model_version"] == first
+    second = _publish_copy(store)
+    # Another process activates: this API picks it up without restart.
+    store.activate(second)
+    assert api.post("/v1/estimate", json=scene()).json()["model_version"] == second
+    listed = api.get("/v1/models").json()
+    assert listed["active"] == second
+    assert {m["version"] for m in listed["models"]} == {first, second}
+    assert api.get("/v1/models/active").json()["version"] == second
+    # Rollback = activating the older version (admin), or the rollback route.
+    r = api.post(f"/v1/admin/models/{first}/activate", headers=admin())
+    assert r.status_code == 200 and r.json()["active"] is True
+    assert api.post("/v1/estimate", json=scene()).json()["model_version"] == first
+    r = api.post("/v1/admin/models/rollback", headers=admin())
+    assert r.status_code == 200, r.text
+    assert r.json()["version"] == second
+
+
+def test_broken_new_version_keeps_old_model_serving(api: TestClient, data_dir: Path):
+    store = ModelStore(data_dir / "models")
+    first = store.active_version()
+    assert first is not None
+    second = _publish_copy(store)
+    artifact = next(
+        p for p in (store.root / "j2n6s300" / second).iterdir() if "manifest" not in p.name
+    )
+    artifact.write_bytes(b"tampered")
+    assert api.post("/v1/estimate", json=scene()).json()["model_version"] == first
+    (store.root / "j2n6s300" / "ACTIVE").write_text(second + "\n")  # bypass the check
+    r = api.post("/v1/estimate", json=scene())
+    assert r.status_code == 200
+    assert r.json()["model_version"] == first
+
+
+@pytest.mark.parametrize(
+    "path",
+    [
+        "/v1/admin/models/v9999-20260101T000000Z-deadbeef/activate",
+        "/v1/admin/models/not-a-version/activate",
+        "/v1/admin/models/..%2F..%2Fetc/activate",
+        "/v1/admin/models/%2E%2E/activate",
+    ],
+)
+def test_unknown_version_is_404(api: TestClient, path: str):
+    r = api.post(path, headers=admin())
+    assert r.status_code == 404, r.text
+
+
+# --- admin auth -------------------------------------------------------------------------
+ADMIN_ROUTES = [
+    ("post", "/v1/admin/retrain"),
+    ("post", "/v1/admin/models/rollback"),
+    ("post", "/v1/admin/models/v0001-20260101T000000Z-deadbeef/activate"),
+]
+
+
+@pytest.mark.parametrize(("method", "path"), ADMIN_ROUTES)
+def test_admin_needs_the_token(api: TestClient, method: str, path: str):
+    r = getattr(api, method)(path)
+    assert r.status_code == 401
+    assert "X-Admin-Token" in r.json()["detail"]
+    r = getattr(api, method)(path, headers={"X-Admin-Token": "wrong-token-wrong-token"})
+    assert r.status_code == 403
+
+
+@pytest.mark.parametrize(("method", "path"), ADMIN_ROUTES)
+def test_admin_routes_off_without_configured_token(
+    data_dir: Path, datasets_dir: Path, method: str, path: str
+):
+    api = client(data_dir, datasets_dir, admin_token=None)
+    r = getattr(api, method)(path, headers=admin())
+    assert r.status_code == 403
+    assert "ERS_ADMIN_TOKEN" in r.json()["detail"]
+
+
+# --- queue routes without workers -------------------------------------------------------
+@pytest.mark.parametrize("label_id", ["0" * 31, "..%2F..", "%2E%2E", "0" * 32, "x" * 32])
+def test_unknown_label_is_404(data_dir: Path, datasets_dir: Path, redis_url: str, label_id: str):
+    api = client(data_dir, datasets_dir, redis_url=redis_url)
+    assert api.get(f"/v1/labels/{label_id}").status_code == 404
+
+
+@pytest.mark.parametrize("job_id", ["nope", "..%2F..", "a" * 200, "retrain-0"])
+def test_unknown_job_is_404(data_dir: Path, datasets_dir: Path, redis_url: str, job_id: str):
+    api = client(data_dir, datasets_dir, redis_url=redis_url)
+    assert api.get(f"/v1/jobs/{job_id}").status_code == 404
+
+
+def test_label_validation_and_empty_list(data_dir: Path, datasets_dir: Path, redis_url: str):
+    api = client(data_dir, datasets_dir, redis_url=redis_url)
+    r = api.post("/v1/labels", json={"grid": {"nx": 0}})
+    assert r.status_code == 422 and "grid.nx" in r.json()["detail"]
+    r = api.post("/v1/labels", json={"top_k": 3})  # estimate-only field
+    assert r.status_code == 422 and "top_k" in r.json()["detail"]
+    assert api.get("/v1/labels").json() == {"labels": []}
+
+
+def test_queue_routes_without_redis_are_503(api: TestClient):
+    r = api.post("/v1/labels", json=scene())
+    assert r.status_code == 503
+    assert "ERS_REDIS_URL" in r.json()["detail"]
+
+
+def test_redis_down_is_503(data_dir: Path, datasets_dir: Path):
+    from service.embedded_redis import free_port
+
+    api = client(data_dir, datasets_dir, redis_url=f"redis://127.0.0.1:{free_port()}/0")
+    r = api.post("/v1/labels", json=scene())
+    assert r.status_code == 503
+    r = api.get("/readyz")
+    assert r.status_code == 503 and "unreachable" in r.json()["checks"]["redis"]
+
+
+# --- health and metrics -----------------------------------------------------------------
+def test_readyz_with_model_and_redis(data_dir: Path, datasets_dir: Path, redis_url: str):
+    api = client(data_dir, datasets_dir, redis_url=redis_url)
+    r = api.get("/readyz")
+    assert r.status_code == 200, r.text
+    assert r.json()["status"] == "ready"
+
+
+def test_metrics_exposes_latency_per_route_and_job_counts(
+    data_dir: Path, datasets_dir: Path, redis_url: str
+):
+    api = client(data_dir, datasets_dir, redis_url=redis_url)
+    api.post("/v1/estimate", json=scene())
+    api.get("/v1/jobs/nope")
+    text = api.get("/metrics").text
+    assert (
+        'ers_http_request_duration_seconds_bucket{le="0.01",method="POST",route="/v1/estimate"}'
+        in text
+    )
+    assert 'route="/v1/jobs/{job_id}",status="404"' in text
+    assert 'ers_jobs{state="queued"} 0.0' in text
+
+
+def test_admin_token_is_never_logged(data_dir: Path, datasets_dir: Path, caplog):
+    api = client(data_dir, datasets_dir)
+    with caplog.at_level("DEBUG"):
+        api.post("/v1/admin/models/rollback", headers={"X-Admin-Token": "wrong-token-wrong-token"})
+        api.post("/v1/admin/models/rollback", headers=admin())
+    assert "wrong-token" not in caplog.text
+    assert "test-admin-token" not in caplog.text
+
+
+# --- OpenAPI ----------------------------------------------------------------------------
+def test_openapi_matches_the_committed_document():
+    from service.openapi import openapi_text
+
+    committed = Path(__file__).resolve().parents[2] / "openapi" / "openapi.json"
+    assert committed.exists(), "run: .venv/bin/python -m service.openapi > openapi/openapi.json"
+    assert openapi_text() == committed.read_text(), (
+        "the app's OpenAPI schema drifted from openapi/openapi.json; if the change is "
+        "intended, regenerate it: .venv/bin/python -m service.openapi > openapi/openapi.json"
+    )
+
+
+def test_operation_ids_are_stable():
+    from service.openapi import openapi_document
+
+    ops = {
+        op["operationId"]
+        for methods in openapi_document()["paths"].values()
+        for op in methods.values()
+    }
+    assert ops == {
+        "estimate",
+        "create_label",
+        "list_labels",
+        "get_label",
+        "retrain",
+        "get_job",
+        "list_models",
+        "get_active_model",
+        "activate_model",
+        "rollback_model",
+        "healthz",
+        "readyz",
+        "metrics",
+    }
+
+
+def test_serving_estimates_needs_neither_pybullet_nor_worker(data_dir: Path, datasets_dir: Path):
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, json\n"
+        "from fastapi.testclient import TestClient\n"
+        "from service import create_app, Settings\n"
+        f"app = create_app(Settings(data_dir={str(data_dir)!r}, datasets_dir=None))\n"
+        f"r = TestClient(app).post('/v1/estimate', json={ESTIMATE_SCENE!r})\n"
+        "assert r.status_code == 200, r.text\n"
+        "print(json.dumps(sorted(m for m in sys.modules if m.split('.')[0] in "
+        "('pybullet', 'worker', 'ompl'))))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-W", "ignore", "-c", code], capture_output=True, text=True, check=True
+    )
+    assert json.loads(out.stdout.strip().splitlines()[-1]) == []

@@ -1,0 +1,170 @@
+"""Labelling and retraining end to end: the API, a real redis-server and real RQ workers
+(``worker.run_burst`` in child processes, RQ's default fork-per-job Worker)."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+from fastapi.testclient import TestClient
+from redis import Redis
+
+from ers.exact import LabelResult
+from model_store import ModelStore
+from model_store.labels import LabelStore
+from service.app import create_app
+from tests.service.conftest import (
+    ESTIMATE_SCENE,
+    SMALL_SCENE,
+    admin,
+    make_settings,
+    run_workers,
+    start_workers,
+)
+
+pytestmark = pytest.mark.slow
+
+
+def client(data_dir: Path, datasets_dir: Path, redis_url: str, **overrides: Any) -> TestClient:
+    settings = make_settings(data_dir, datasets_dir, redis_url=redis_url, **overrides)
+    return TestClient(create_app(settings), raise_server_exceptions=False)
+
+
+def test_label_progress_result_and_dataset_store(
+    data_dir: Path, datasets_dir: Path, redis_url: str
+):
+    api = client(data_dir, datasets_dir, redis_url)
+    r = api.post("/v1/labels", json=SMALL_SCENE)
+    assert r.status_code == 202, r.text
+    assert r.json()["status"] == "queued"
+    label_id = r.json()["id"]
+    first = api.get(f"/v1/labels/{label_id}").json()
+    assert first["status"] == "queued"
+    assert first["progress"] == {"cells_done": 0, "cells_total": 16, "fraction": 0.0}
+
+    procs = start_workers(redis_url, n=2)
+    seen: list[tuple[str, int]] = []
+    deadline = time.monotonic() + 240
+    try:
+        while time.monotonic() < deadline:
+            doc = api.get(f"/v1/labels/{label_id}").json()
+            seen.append((doc["status"], doc["progress"]["cells_done"]))
+            if doc["status"] in ("finished", "failed"):
+                break
+            time.sleep(0.2)
+    finally:
+        for proc in procs:
+            proc.wait(timeout=120)
+    assert doc["status"] == "finished", doc
+    assert doc["progress"] == {"cells_done": 16, "cells_total": 16, "fraction": 1.0}
+    done = [cells for _, cells in seen]
+    assert done == sorted(done), "progress never goes back"
+    assert {s for s, _ in seen} <= {"queued", "started", "finished"}
+
+    # The result has the shape of `ers label`, and is what the labeller gives directly.
+    result = LabelResult.from_json(doc["result"])
+    assert result.scene.grid.nx == 4 and len(result.ers) == 4
+    assert set(doc["result"]) == set(result.to_json())
+    from ers.exact import ExactLabeller
+
+    with ExactLabeller(processes=1) as lab:
+        direct = lab.label(result.scene)
+    assert result.cdgt == direct.cdgt and result.mask == direct.mask
+
+    # ... and it sits in the durable dataset store that training reads.
+    stored = LabelStore(data_dir / "labels")
+    assert stored.ids() == [label_id]
+    listing = api.get("/v1/labels").json()["labels"]
+    assert [(e["id"], e["obstacle_count"]) for e in listing] == [(label_id, 1)]
+
+    # Chunk jobs are idempotent: running a chunk again changes nothing.
+    conn = Redis.from_url(redis_url)
+    key = f"ers:label:{label_id}"
+    before = conn.hgetall(f"{key}:chunks")
+    settings = make_settings(data_dir, datasets_dir, redis_url=redis_url)
+    from rq import Queue
+    from rq.serializers import JSONSerializer
+
+    Queue(settings.queue_name, connection=conn, serializer=JSONSerializer).enqueue(
+        "worker.jobs.label_chunk",
+        args=(
+            label_id,
+            json.dumps(SMALL_SCENE),
+            [0, 1],
+            "r000-001",
+            {"meta": key, "chunks": f"{key}:chunks", "done": f"{key}:done"},
+        ),
+    )
+    run_workers(redis_url, n=1)
+    assert conn.hgetall(f"{key}:chunks") == before
+    assert conn.scard(f"{key}:done") == 2
+    assert api.get(f"/v1/labels/{label_id}").json()["progress"]["cells_done"] == 16
+
+
+def test_failed_chunk_fails_the_label_with_the_reason(
+    data_dir: Path, datasets_dir: Path, redis_url: str, monkeypatch
+):
+    import service.queue
+
+    # A chunk whose rows are outside the grid fails in the worker (after its retries).
+    monkeypatch.setattr(service.queue, "chunk_rows", lambda ny, n: [[0, 1], [7]])
+    api = client(data_dir, datasets_dir, redis_url)
+    label_id = api.post("/v1/labels", json=SMALL_SCENE).json()["id"]
+    run_workers(redis_url, n=1)
+    doc = api.get(f"/v1/labels/{label_id}").json()
+    assert doc["status"] == "failed", doc
+    assert "chunk r007-007 failed" in doc["error"]
+    assert "rows must be within 0..3" in doc["error"]
+    assert doc["result"] is None
+    assert LabelStore(data_dir / "labels").ids() == []
+
+
+def test_retrain_activates_a_new_model_that_estimates_report(
+    tmp_path: Path, datasets_dir: Path, redis_url: str
+):
+    data_dir = tmp_path / "fresh"
+    api = client(data_dir, datasets_dir, redis_url)
+    assert api.post("/v1/estimate", json=ESTIMATE_SCENE).status_code == 503
+    r = api.post("/v1/admin/retrain", headers=admin())
+    assert r.status_code == 202, r.text
+    job_id = r.json()["id"]
+    assert api.get(f"/v1/jobs/{job_id}").json()["status"] == "queued"
+    run_workers(redis_url, n=1)
+    job = api.get(f"/v1/jobs/{job_id}").json()
+    assert job["status"] == "finished", job
+    version = job["result"]["version"]
+    assert job["result"]["activated"] is True, job
+    assert job["result"]["metrics"] is not None
+    assert ModelStore(data_dir / "models").active_version() == version
+    manifest = api.get("/v1/models/active").json()
+    assert manifest["version"] == version
+    assert manifest["fields"]["n_estimators"] == 10
+    r = api.post("/v1/estimate", json=ESTIMATE_SCENE)
+    assert r.status_code == 200
+    assert r.json()["model_version"] == version
+    assert api.get("/readyz").status_code == 200
+
+    # A second retrain (same data, same seed) is not worse, so it is activated too.
+    job_id = api.post("/v1/admin/retrain", headers=admin()).json()["id"]
+    run_workers(redis_url, n=1)
+    job = api.get(f"/v1/jobs/{job_id}").json()
+    assert job["status"] == "finished" and job["result"]["activated"] is True, job
+    assert (
+        api.post("/v1/estimate", json=ESTIMATE_SCENE).json()["model_version"]
+        == (job["result"]["version"])
+    )
+
+
+def test_retrain_failure_is_reported(tmp_path: Path, redis_url: str):
+    empty = tmp_path / "no-datasets"
+    empty.mkdir()
+    api = client(tmp_path / "data", empty, redis_url)
+    job_id = api.post("/v1/admin/retrain", headers=admin()).json()["id"]
+    run_workers(redis_url, n=1)
+    job = api.get(f"/v1/jobs/{job_id}").json()
+    assert job["status"] == "failed"
+    assert "no training data" in job["error"]
+    assert "Traceback" not in json.dumps(job)

@@ -1,0 +1,51 @@
+"""RQ workers of the ERS service: job functions (:mod:`worker.jobs`) and start-up.
+
+The service enqueues jobs by dotted path and never imports this package.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+DEFAULT_QUEUE = "ers"
+#: Poll interval of the worker's command channel (s). RQ uses 60 s, and its shutdown
+#: then waits on that blocked read for up to a minute before the process can exit.
+PUBSUB_POLL_S = 1.0
+
+
+def make_worker(queues: Sequence[str], connection: Any) -> Any:
+    """RQ's default Worker (fork per job) with a short command-channel poll, reading jobs
+    with RQ's JSONSerializer as the service writes them."""
+    from rq import Worker
+    from rq.serializers import JSONSerializer
+
+    class ErsWorker(Worker):
+        def subscribe(self) -> None:
+            self.log.info(
+                "Worker %s: subscribing to channel %s", self.name, self.pubsub_channel_name
+            )
+            self.pubsub = self.connection.pubsub()
+            self.pubsub.subscribe(**{self.pubsub_channel_name: self.handle_payload})
+            self.pubsub_thread = self.pubsub.run_in_thread(  # type: ignore[assignment]
+                sleep_time=PUBSUB_POLL_S,
+                daemon=True,
+                exception_handler=self._pubsub_exception_handler,
+            )
+
+    return ErsWorker(list(queues), connection=connection, serializer=JSONSerializer)
+
+
+def run_burst(redis_url: str, queues: Sequence[str] = (DEFAULT_QUEUE,)) -> bool:
+    """Run one RQ worker (fork per job) until the queues are empty; True if it did work."""
+    from redis import Redis
+
+    conn = Redis.from_url(redis_url)
+    try:
+        worker = make_worker(queues, conn)
+        return bool(worker.work(burst=True, logging_level="WARNING"))
+    finally:
+        conn.close()
+
+
+__all__ = ["DEFAULT_QUEUE", "make_worker", "run_burst"]

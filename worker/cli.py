@@ -1,0 +1,151 @@
+"""``ers worker`` / ``ers-worker``: start N RQ workers on one machine.
+
+    ers-worker [--processes N] [--redis-url URL] [--queue NAME] [--burst]
+
+Each worker is its own process (RQ's default Worker, which forks once per job, so the
+PyBullet client of a job is made in that job's process). The parent restarts a worker
+that dies, and on SIGTERM or Ctrl-C asks every worker to finish its current job and stop
+(a second signal stops them at once). Point workers on several machines at one Redis
+(``ERS_REDIS_URL``) and one shared ``ERS_DATA_DIR`` to spread the work.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import multiprocessing as mp
+import os
+import signal
+import sys
+import time
+from collections.abc import Sequence
+from multiprocessing.process import BaseProcess
+from types import FrameType
+
+from worker import DEFAULT_QUEUE
+
+#: A worker that exits sooner than this after its start is not restarted at once (s).
+RESTART_BACKOFF_S = 2.0
+
+logger = logging.getLogger("ers.worker")
+
+
+def _work(redis_url: str, queues: list[str], burst: bool) -> None:
+    from redis import Redis
+
+    from worker import make_worker
+
+    # Leave the terminal's process group: Ctrl-C reaches only the supervisor, which asks
+    # each worker once (warm shutdown); two signals would make RQ kill the running job.
+    os.setpgrp()
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
+    conn = Redis.from_url(redis_url)
+    make_worker(queues, conn).work(burst=burst, logging_level="INFO")
+
+
+class Supervisor:
+    """Keeps ``processes`` worker processes alive until told to stop."""
+
+    def __init__(self, redis_url: str, queues: list[str], processes: int, *, burst: bool) -> None:
+        self.redis_url = redis_url
+        self.queues = queues
+        self.processes = processes
+        self.burst = burst
+        self.stopping = 0  # signals received
+        self._ctx = mp.get_context("spawn")
+        self._children: list[tuple[BaseProcess, float]] = []
+
+    def _start_one(self) -> tuple[BaseProcess, float]:
+        proc = self._ctx.Process(
+            target=_work, args=(self.redis_url, self.queues, self.burst), daemon=False
+        )
+        proc.start()
+        return proc, time.monotonic()
+
+    def _on_signal(self, signum: int, _frame: FrameType | None) -> None:
+        self.stopping += 1
+        sig = signal.SIGTERM if self.stopping == 1 else signal.SIGKILL
+        for proc, _ in self._children:
+            if proc.pid is not None and proc.is_alive():
+                os.kill(proc.pid, sig)
+
+    def run(self) -> int:
+        signal.signal(signal.SIGTERM, self._on_signal)
+        signal.signal(signal.SIGINT, self._on_signal)
+        self._children = [self._start_one() for _ in range(self.processes)]
+        print(
+            f"ers worker: {self.processes} worker process(es) on queue(s) {', '.join(self.queues)}",
+            flush=True,
+        )
+        while self._children:
+            time.sleep(0.2)
+            alive: list[tuple[BaseProcess, float]] = []
+            for proc, started in self._children:
+                if proc.is_alive():
+                    alive.append((proc, started))
+                    continue
+                proc.join()
+                if self.stopping or self.burst:
+                    continue
+                logger.warning("worker pid %s exited with %s; restarting", proc.pid, proc.exitcode)
+                if time.monotonic() - started < RESTART_BACKOFF_S:
+                    time.sleep(RESTART_BACKOFF_S)
+                alive.append(self._start_one())
+            self._children = alive
+        return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="ers worker", description="Start ERS RQ workers.")
+    parser.add_argument(
+        "--processes",
+        type=int,
+        default=None,
+        help="worker processes (default: all cores)",
+    )
+    parser.add_argument(
+        "--redis-url",
+        default=None,
+        help="Redis URL (default: $ERS_REDIS_URL)",
+    )
+    parser.add_argument(
+        "--queue",
+        action="append",
+        default=None,
+        help=f"queue to work on (repeatable; default {DEFAULT_QUEUE!r} or $ERS_QUEUE_NAME)",
+    )
+    parser.add_argument("--burst", action="store_true", help="stop when the queues are empty")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    url = args.redis_url or os.environ.get("ERS_REDIS_URL")
+    if not url:
+        print(
+            "ers worker: error: no Redis: pass --redis-url or set ERS_REDIS_URL "
+            "(e.g. redis://:password@host:6379/0)",
+            file=sys.stderr,
+        )
+        return 2
+    processes = args.processes if args.processes is not None else (os.cpu_count() or 1)
+    if not 1 <= processes <= 256:
+        print(f"ers worker: error: --processes must be 1..256, got {processes}", file=sys.stderr)
+        return 2
+    queues = args.queue or [os.environ.get("ERS_QUEUE_NAME", DEFAULT_QUEUE)]
+    from redis import Redis
+    from redis.exceptions import RedisError
+
+    try:
+        Redis.from_url(url, socket_connect_timeout=5).ping()
+    except (RedisError, ValueError) as exc:
+        print(
+            f"ers worker: error: cannot reach Redis: {type(exc).__name__}: {exc}", file=sys.stderr
+        )
+        return 2
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
+    return Supervisor(url, queues, processes, burst=args.burst).run()
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,194 @@
+"""RQ job functions. The service enqueues them by dotted path (``worker.jobs.label_chunk``).
+
+Every argument is plain JSON (strings, ints, lists, dicts), so any worker on any machine
+can run any job, and a job can be re-run: results are written with "set if absent" and
+progress is a SET of finished chunk ids, so a chunk that runs twice (a retry after a
+lost worker) changes nothing.
+
+Redis layout of one labelling request (the key names are passed in ``keys``, chosen by
+the service):
+
+* ``keys["meta"]``: HASH with ``status`` (queued / started / finished / failed),
+  ``error``, ``started_at``, ``finished_at``;
+* ``keys["chunks"]``: HASH chunk id -> ``PartialLabel.to_json()`` as JSON text;
+* ``keys["done"]``: SET of finished chunk ids.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any, Literal
+
+from redis import Redis
+from rq import get_current_job
+from rq.exceptions import NoSuchJobError
+from rq.job import Job
+from rq.serializers import JSONSerializer
+
+from ers.errors import ErsError
+from ers.exact import ExactLabeller, PartialLabel, PlannerConfig, merge_partials
+from ers.scene import parse_scene
+from ers.training import train_and_publish
+from model_store import ModelStore
+from model_store.labels import LabelStore
+from worker.retrain import dataset_dirs, stored_labels
+
+logger = logging.getLogger(__name__)
+
+#: How long a label's Redis keys live after it finished or failed (s); the result itself
+#: is in the durable labels store.
+LABEL_KEYS_TTL_S = 7 * 24 * 3600
+
+
+def _now() -> str:
+    return datetime.now(UTC).isoformat(timespec="seconds")
+
+
+def _connection() -> Redis:
+    job = get_current_job()
+    if job is None:
+        raise RuntimeError("this function runs as an RQ job (no current job)")
+    return job.connection
+
+
+def _planner_config(config: dict[str, Any] | None) -> PlannerConfig:
+    return PlannerConfig(**config) if config else PlannerConfig()
+
+
+def label_chunk(
+    label_id: str,
+    scene_json: str,
+    rows: list[int],
+    chunk_id: str,
+    keys: dict[str, str],
+    planner_config: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Label ``rows`` of the scene's grid and store the partial label under ``chunk_id``."""
+    conn = _connection()
+    conn.hsetnx(keys["meta"], "started_at", _now())
+    if conn.sismember(keys["done"], chunk_id):
+        logger.info("label %s chunk %s already done", label_id, chunk_id)
+        return {"label_id": label_id, "chunk": chunk_id, "skipped": True}
+    scene = parse_scene(scene_json)
+    with ExactLabeller(_planner_config(planner_config), processes=1) as labeller:
+        part = labeller.label_rows(scene, rows)
+    pipe = conn.pipeline(transaction=True)
+    pipe.hsetnx(keys["chunks"], chunk_id, json.dumps(part.to_json(), separators=(",", ":")))
+    pipe.sadd(keys["done"], chunk_id)
+    pipe.execute()
+    return {
+        "label_id": label_id,
+        "chunk": chunk_id,
+        "cells": len(rows) * scene.grid.nx,
+        "seconds": round(part.seconds, 3),
+    }
+
+
+def _failure_reason(conn: Redis, job_id: str) -> str:
+    try:
+        job = Job.fetch(job_id, connection=conn, serializer=JSONSerializer)
+    except NoSuchJobError:
+        return "its job record expired or was deleted"
+    result = job.latest_result()
+    if result is None or not result.exc_string:
+        return f"job status {job.get_status().value}"
+    lines = [line for line in result.exc_string.strip().splitlines() if line.strip()]
+    return lines[-1] if lines else "unknown error"
+
+
+def aggregate_label(
+    label_id: str,
+    scene_json: str,
+    chunk_jobs: dict[str, str],
+    keys: dict[str, str],
+    labels_dir: str,
+    planner_config: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Check every chunk succeeded, merge them, write the label into the labels store.
+
+    ``chunk_jobs`` maps chunk id -> RQ job id (to report why a chunk failed). Runs after
+    every chunk job ended, successfully or not (RQ dependency with ``allow_failure``).
+    """
+    conn = _connection()
+    store = LabelStore(Path(labels_dir))
+    if store.exists(label_id):
+        conn.hset(keys["meta"], mapping={"status": "finished"})
+        return {"label_id": label_id, "status": "finished", "already_stored": True}
+    chunk_ids = sorted(chunk_jobs)
+    values = conn.hmget(keys["chunks"], chunk_ids)
+    missing = [cid for cid, value in zip(chunk_ids, values, strict=True) if value is None]
+    if missing:
+        reasons = [
+            f"chunk {cid} failed: {_failure_reason(conn, chunk_jobs[cid])}" for cid in missing
+        ]
+        error = "; ".join(reasons)
+        logger.warning("label %s failed: %s", label_id, error)
+        _finish(conn, keys, status="failed", error=error)
+        return {"label_id": label_id, "status": "failed", "error": error}
+    scene = parse_scene(scene_json)
+    config = _planner_config(planner_config)
+    parts = [PartialLabel.from_json(json.loads(v)) for v in values if v is not None]
+    with ExactLabeller(config, processes=1) as labeller:
+        normaliser = labeller.normaliser(scene.target, scene.base_z)
+    result = merge_partials(scene, parts, config=config, normaliser=normaliser)
+    result.provenance["label_id"] = label_id
+    result.provenance["chunks"] = len(parts)
+    store.write(label_id, result.to_json())
+    _finish(conn, keys, status="finished", error="")
+    return {"label_id": label_id, "status": "finished", "cells": scene.grid.nx * scene.grid.ny}
+
+
+def _finish(conn: Redis, keys: dict[str, str], *, status: str, error: str) -> None:
+    pipe = conn.pipeline(transaction=True)
+    pipe.hset(keys["meta"], mapping={"status": status, "error": error, "finished_at": _now()})
+    for key in keys.values():
+        pipe.expire(key, LABEL_KEYS_TTL_S)
+    pipe.execute()
+
+
+def retrain(
+    data_dir: str,
+    datasets_dir: str | None,
+    n_estimators: int,
+    activation: Literal["never", "if_not_worse", "always"] = "if_not_worse",
+) -> dict[str, Any]:
+    """Train on ``<datasets>/train`` plus the labels store, evaluate on ``<datasets>/eval``,
+    publish a new version and activate it per ``activation`` (default: if not worse)."""
+    job = get_current_job()
+
+    def progress(message: str) -> None:
+        logger.info("retrain: %s", message)
+        if job is not None:
+            job.meta["progress"] = message
+            job.save_meta()  # type: ignore[no-untyped-call]
+
+    root = Path(data_dir)
+    datasets = None if datasets_dir is None else Path(datasets_dir)
+    train_dirs, eval_dir = dataset_dirs(datasets)
+    extra = stored_labels(root / "labels")
+    progress(f"{len(train_dirs)} dataset folder(s) and {len(extra)} stored label(s)")
+    if not train_dirs and not extra:
+        raise ErsError(
+            "no training data: neither <datasets>/train (ERS_DATASETS_DIR) nor any "
+            "labelled scene in the labels store"
+        )
+    result = train_and_publish(
+        ModelStore(root / "models"),
+        train_dirs,
+        eval_dir,
+        datasets_root=datasets,
+        n_estimators=n_estimators,
+        activation=activation,
+        extra_labels=extra,
+        progress=progress,
+    )
+    return {
+        "version": result.manifest.version,
+        "activated": result.activated,
+        "reason": result.reason,
+        "metrics": result.metrics,
+        "seconds": round(result.seconds, 3),
+    }
