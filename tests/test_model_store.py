@@ -64,7 +64,7 @@ def _publish_many(root: str, count: int, tag: str) -> list[str]:
 
 def test_all_is_complete() -> None:
     public = {name for name in dir(model_store) if not name.startswith("_")}
-    public -= {"annotations", "errors"}  # the __future__ import and the errors submodule
+    public -= {"annotations", "errors", "labels"}  # the __future__ import and submodules
     assert public == set(model_store.__all__)
     for name in model_store.__all__:
         assert getattr(model_store, name) is not None
