@@ -132,7 +132,7 @@ class GoalSpheres:
         br = self.bound_radii[key]  # (M, G)
         exists = ~np.isnan(bc[:, :, 0])
         blocked = np.zeros(exists.shape, dtype=bool)
-        r = self.radii
+        r2 = (self.radii * self.radii).astype(np.float32)
         for ob in scene.obstacles:
             center = np.asarray(ob.center, dtype=np.float32)
             half = np.asarray(ob.size, dtype=np.float64) / 2
@@ -143,9 +143,10 @@ class GoalSpheres:
                 continue
             m_idx, g_idx = np.nonzero(near)
             pts = self.centres[sel[m_idx, 0], sel[m_idx, 1], sel[m_idx, 2], g_idx]  # (P, S, 3)
-            local = (pts.astype(np.float64) - center) @ ob.rotation()
-            d = np.maximum(np.abs(local) - half, 0.0)
-            hit = (np.einsum("psi,psi->ps", d, d) < r * r).any(axis=1)
+            # float32 throughout: centimetre-scale clearances, half the memory traffic
+            local = (pts - center) @ ob.rotation().astype(np.float32)
+            d = np.maximum(np.abs(local) - half.astype(np.float32), np.float32(0.0))
+            hit = (np.einsum("psi,psi->ps", d, d) < r2).any(axis=1)
             blocked[m_idx[hit], g_idx[hit]] = True
         ok = (exists & ~blocked).any(axis=1)
         out = np.zeros_like(candidates)

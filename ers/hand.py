@@ -105,21 +105,33 @@ def _obb_overlap(
     return overlap
 
 
-def hand_clear_mask(scene: Scene, *, rolls: int = 8, standoff_m: float = 0.0) -> int:
-    """17-bit mask of the directions for which some roll keeps the open hand clear of
-    every obstacle and above the table top (z >= 0)."""
+@lru_cache(maxsize=16)
+def _hand_boxes_at_grasp(
+    target_height: float, rolls: int, standoff_m: float
+) -> tuple[FloatArray, FloatArray, FloatArray, npt.NDArray[np.bool_]]:
+    """World poses of the hand boxes at every (direction, roll) grasp pose (cached: they
+    depend only on the target height, the rolls and the standoff): centres (17, R, B, 3),
+    rotations (17, R, B, 3, 3), half extents (B, 3), and which poses dip below z = 0."""
     poses, halves = hand_boxes_in_ee()
     roll_vals = np.arange(rolls, dtype=np.float64) * (2 * math.pi / rolls)
     rot = arm.grasp_rotation(APPROACH_DIRECTIONS[:, None, :], roll_vals[None, :])  # (17,R,3,3)
-    grasp = np.array([0.0, 0.0, scene.target.height / 2])
+    grasp = np.array([0.0, 0.0, target_height / 2])
     ee_pos = grasp[None, :] - standoff_m * APPROACH_DIRECTIONS  # (17, 3)
-    # hand boxes in the world: (17, R, B)
     box_rot = np.einsum("krij,bjl->krbil", rot, poses[:, :3, :3])
     box_c = np.einsum("krij,bj->krbi", rot, poses[:, :3, 3]) + ee_pos[:, None, None, :]
-    nb = len(halves)
-    # below the table top: lowest corner of any box under z = 0
     extent_z = np.einsum("krbj,bj->krb", np.abs(box_rot[..., 2, :]), halves)
-    blocked = ((box_c[..., 2] - extent_z) < -_SAT_EPS).any(axis=-1)  # (17, R)
+    below = ((box_c[..., 2] - extent_z) < -_SAT_EPS).any(axis=-1)
+    for arr in (box_c, box_rot, below):
+        arr.setflags(write=False)
+    return box_c, box_rot, halves, below
+
+
+def hand_clear_mask(scene: Scene, *, rolls: int = 8, standoff_m: float = 0.0) -> int:
+    """17-bit mask of the directions for which some roll keeps the open hand clear of
+    every obstacle and above the table top (z >= 0)."""
+    box_c, box_rot, halves, below = _hand_boxes_at_grasp(scene.target.height, rolls, standoff_m)
+    nb = len(halves)
+    blocked: npt.NDArray[np.bool_] = np.array(below, dtype=bool)  # (17, R)
     if scene.obstacles:
         n_obs = len(scene.obstacles)
         flat_c = np.repeat(box_c.reshape(-1, 3), n_obs, axis=0)
@@ -143,5 +155,5 @@ def hand_clear_mask(scene: Scene, *, rolls: int = 8, standoff_m: float = 0.0) ->
                 flat_c[idx], flat_r[idx], flat_h[idx], oc[idx], orot[idx], oh[idx]
             )
         blocked |= hit.reshape(N_DIRECTIONS, rolls, nb * n_obs).any(axis=-1)
-    clear = (~blocked).any(axis=1)
-    return int(sum(1 << k for k in range(N_DIRECTIONS) if clear[k]))
+    clear = np.asarray((~blocked).any(axis=1), dtype=bool)
+    return int(sum(1 << k for k in range(N_DIRECTIONS) if bool(clear[k])))
