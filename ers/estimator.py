@@ -7,9 +7,8 @@ from the default grid and stored inside the model, so that estimating needs neit
 PyBullet nor the labeller.
 
 Models are stored without pickle (numeric arrays and a JSON header in an ``.npz``), so
-loading a model file can never run code. Prediction evaluates every tree directly
-(``tree_.predict`` on a float32 matrix, skipping scikit-learn's per-call input
-validation, which would cost more than the trees on a 20 x 20 grid); the mean is the
+loading a model file can never run code. Prediction evaluates every tree in a compact
+compiled form (:mod:`ers.forest`, outputs identical to scikit-learn's); the mean is the
 estimate and the spread across trees its uncertainty. Output is clipped to [0, 1], values
 under ``zero_below`` become 0, then infeasible base cells and the table footprint are set
 to 0 (:mod:`ers.masks`).
@@ -19,11 +18,9 @@ from __future__ import annotations
 
 import io
 import json
-import os
 import time
 import zipfile
 from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -34,6 +31,7 @@ from ers.directions import N_DIRECTIONS
 from ers.errors import ErsError
 from ers.exact import LabelResult
 from ers.features import BASE_FEATURES, FEATURE_SET_VERSION, compute_features
+from ers.forest import CompactForest
 from ers.goalcheck import GoalSpheres
 from ers.hand import hand_clear_mask
 from ers.masks import zero_cells
@@ -51,8 +49,6 @@ DEFAULT_FEATURES = ALL_FEATURES
 #: keeps Type 3 errors (act = 0, est > 0) rare. 0.05 is 0.7 of one direction's step
 #: (1 / 14); it was chosen on a split of the training set, never on the evaluation set.
 DEFAULT_ZERO_BELOW = 0.05
-#: Threads that evaluate the trees of one estimate (the machine's cores, at most 4).
-PREDICT_THREADS = max(1, min(4, os.cpu_count() or 1))
 #: Version of the estimator's feature pipeline, recorded in every model's manifest.
 #: Version of the artifact layout written by ``ErsEstimator.to_bytes``.
 MODEL_FORMAT = 2
@@ -268,18 +264,12 @@ class ErsEstimator:
     def _set_trees(self, trees: list[Any], cols: list[npt.NDArray[np.int64]]) -> None:
         self._trees = trees
         self._cols = cols
+        self._forest = CompactForest(trees, cols)
+        # compile the traversal now (about 0.5 s once per process), not in the first request
+        self._forest.predict_all(np.zeros((1, len(self.feature_names)), dtype=np.float32))
         self._all_cols = all(len(c) == len(self.feature_names) for c in self._cols) and all(
             np.array_equal(c, np.arange(len(self.feature_names))) for c in self._cols
         )
-
-    def _pool(self) -> ThreadPoolExecutor | None:
-        if PREDICT_THREADS <= 1:
-            return None
-        pool: ThreadPoolExecutor | None = getattr(self, "_thread_pool", None)
-        if pool is None:
-            pool = ThreadPoolExecutor(PREDICT_THREADS, thread_name_prefix="ers-trees")
-            self._thread_pool = pool
-        return pool
 
     def _check_fitted(self) -> None:
         if not hasattr(self, "_trees"):
@@ -290,23 +280,7 @@ class ErsEstimator:
         """Raw (unmasked, clipped) mean and spread across trees at (N, 2) points."""
         self._check_fitted()
         x = np.ascontiguousarray(self._features(scene, points, self.free_map_), dtype=np.float32)
-        per_tree = np.empty((len(self._trees), len(x)), dtype=np.float64)
-
-        def run(lo: int, hi: int) -> None:
-            for i in range(lo, hi):
-                xi = x if self._all_cols else np.ascontiguousarray(x[:, self._cols[i]])
-                per_tree[i] = self._trees[i].predict(xi).reshape(-1)
-
-        n = len(self._trees)
-        pool = self._pool()
-        if pool is None:
-            run(0, n)
-        else:
-            # scikit-learn's tree traversal releases the GIL: split the trees over threads
-            step = -(-n // PREDICT_THREADS)
-            futures = [pool.submit(run, lo, min(n, lo + step)) for lo in range(0, n, step)]
-            for f in futures:
-                f.result()
+        per_tree = self._forest.predict_all(x)
         mean = np.clip(per_tree.mean(axis=0), 0.0, 1.0)
         mean[mean < self.zero_below] = 0.0
         std = per_tree.std(axis=0)

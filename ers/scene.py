@@ -52,6 +52,7 @@ MAX_GRID_CELLS_PER_AXIS = 200  # cells, largest nx or ny of a grid
 MAX_OBSTACLES = 64  # count, most obstacles in one scene
 MAX_TABLE_CLEARANCE_M = 1.0  # m, largest table-mask clearance
 MIN_QUATERNION_NORM = 1e-9  # (unitless) smaller quaternion norms are rejected as zero
+MAX_QUATERNION_COMPONENT = 1e6  # (unitless) larger components overflow when squared
 
 # Defaults (DESIGN §2).
 DEFAULT_TARGET_RADIUS_M = 0.04  # m
@@ -127,6 +128,12 @@ class Obstacle(BaseModel):
         cls, value: tuple[float, float, float, float] | None
     ) -> tuple[float, float, float, float] | None:
         if value is not None:
+            if max(abs(c) for c in value) > MAX_QUATERNION_COMPONENT:
+                raise PydanticCustomError(
+                    "quaternion_too_large",
+                    "quaternion components must be within +-{limit}",
+                    {"limit": MAX_QUATERNION_COMPONENT},
+                )
             norm = math.sqrt(sum(c * c for c in value))
             if not norm >= MIN_QUATERNION_NORM:
                 raise PydanticCustomError("zero_quaternion", "quaternion must have a non-zero norm")
