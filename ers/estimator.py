@@ -267,6 +267,9 @@ class ErsEstimator:
         self._forest = CompactForest(trees, cols)
         # compile the traversal now (about 0.5 s once per process), not in the first request
         self._forest.predict_all(np.zeros((1, len(self.feature_names)), dtype=np.float32))
+        free = getattr(self, "free_map_", None)
+        if free is not None and free.spheres is not None and "goal_ers" in self.feature_names:
+            free.spheres.warm_up()
         self._all_cols = all(len(c) == len(self.feature_names) for c in self._cols) and all(
             np.array_equal(c, np.arange(len(self.feature_names))) for c in self._cols
         )

@@ -3,8 +3,9 @@
 scikit-learn keeps 64 bytes per node; an estimate touches every tree, so on a 20 x 20
 grid the time goes into streaming ~50 MB of nodes through the cache, not into
 arithmetic. Here the 200 trees are packed into flat arrays (feature int8, threshold
-float32, children int32: 13 bytes a node) and traversed by a numba-compiled loop over
-trees in parallel threads.
+float32, children int32: 13 bytes a node) and traversed by a numba-compiled loop, in
+one thread: an estimate must stay fast while workers keep every core busy, and a parallel
+loop waits for its slowest thread.
 
 Exactness: scikit-learn sends x left when ``x <= threshold`` with float32 x and a float64
 threshold. The float32 threshold stored here is the largest float32 not above the float64
@@ -23,13 +24,13 @@ import numpy.typing as npt
 FloatArray = npt.NDArray[np.float64]
 
 
-@numba.njit(parallel=True, cache=False, nogil=True)  # type: ignore[misc]
+@numba.njit(cache=False, nogil=True)  # type: ignore[misc]
 def _predict(
     x: Any, feature: Any, threshold: Any, left: Any, right: Any, value: Any, roots: Any, out: Any
 ) -> None:  # pragma: no cover - compiled
     n_trees = roots.shape[0]
     n = x.shape[0]
-    for t in numba.prange(n_trees):
+    for t in range(n_trees):
         root = roots[t]
         for i in range(n):
             node = root

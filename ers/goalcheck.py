@@ -19,7 +19,9 @@ import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Any
 
+import numba
 import numpy as np
 import numpy.typing as npt
 
@@ -64,6 +66,63 @@ def link_spheres() -> tuple[npt.NDArray[np.int64], FloatArray, FloatArray]:
                 idx.append(frame_of[name])
                 radii.append(math.sqrt(r * r + (step / 2) ** 2))
     return np.asarray(idx), np.asarray(centres), np.asarray(radii)
+
+
+@numba.njit(cache=False, nogil=True)  # type: ignore[misc]
+def _open_mask_kernel(
+    cand: Any,
+    centres: Any,
+    bound_c: Any,
+    bound_r: Any,
+    r2: Any,
+    ob_c: Any,
+    ob_rot: Any,
+    ob_half: Any,
+    ob_reach: Any,
+    out: Any,
+) -> None:  # pragma: no cover - compiled
+    ny, nx = cand.shape
+    n_dir, n_goal, n_sph = centres.shape[2], centres.shape[3], centres.shape[4]
+    n_obs = ob_c.shape[0]
+    for cell in range(ny * nx):
+        iy = cell // nx
+        ix = cell % nx
+        m = cand[iy, ix]
+        res = 0
+        for k in range(n_dir):
+            if not (m >> k) & 1:
+                continue
+            for g in range(n_goal):
+                if np.isnan(bound_c[iy, ix, k, g, 0]):
+                    continue
+                clear = True
+                for o in range(n_obs):
+                    dx = bound_c[iy, ix, k, g, 0] - ob_c[o, 0]
+                    dy = bound_c[iy, ix, k, g, 1] - ob_c[o, 1]
+                    dz = bound_c[iy, ix, k, g, 2] - ob_c[o, 2]
+                    lim = bound_r[iy, ix, k, g] + ob_reach[o]
+                    if dx * dx + dy * dy + dz * dz >= lim * lim:
+                        continue
+                    for sph in range(n_sph):
+                        px = centres[iy, ix, k, g, sph, 0] - ob_c[o, 0]
+                        py = centres[iy, ix, k, g, sph, 1] - ob_c[o, 1]
+                        pz = centres[iy, ix, k, g, sph, 2] - ob_c[o, 2]
+                        d2 = 0.0
+                        for a in range(3):
+                            # coordinate along the box's axis a (a column of its rotation)
+                            u = px * ob_rot[o, 0, a] + py * ob_rot[o, 1, a] + pz * ob_rot[o, 2, a]
+                            e = abs(u) - ob_half[o, a]
+                            if e > 0.0:
+                                d2 += e * e
+                        if d2 < r2[sph]:
+                            clear = False
+                            break
+                    if not clear:
+                        break
+                if clear:
+                    res |= 1 << k
+                    break
+        out[iy, ix] = res
 
 
 @dataclass(frozen=True)
@@ -117,38 +176,36 @@ class GoalSpheres:
             bound_radii=rad.astype(np.float32),
         )
 
+    def warm_up(self) -> None:
+        """Compile the test kernel now (once per process) rather than in a request."""
+        from ers.scene import Obstacle
+
+        probe = Scene(obstacles=[Obstacle(center=(0.5, 0.5, 0.1), size=(0.1, 0.1, 0.2))])
+        ny, nx = self.centres.shape[:2]
+        self.open_mask(probe, np.ones((ny, nx), dtype=np.int64))
+
     def open_mask(self, scene: Scene, candidates: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
         """(ny, nx) 17-bit masks: directions among ``candidates`` (ny, nx masks) with at
         least one stored goal whose spheres clear every obstacle."""
         ny, nx = candidates.shape
-        bits = ((candidates[:, :, None] >> np.arange(N_DIRECTIONS)) & 1).astype(bool)
         if not scene.obstacles:
             return candidates.copy()
-        sel = np.argwhere(bits)  # (M, 3): iy, ix, k
-        if len(sel) == 0:
-            return np.zeros_like(candidates)
-        key = (sel[:, 0], sel[:, 1], sel[:, 2])
-        bc = self.bound_centres[key]  # (M, G, 3)
-        br = self.bound_radii[key]  # (M, G)
-        exists = ~np.isnan(bc[:, :, 0])
-        blocked = np.zeros(exists.shape, dtype=bool)
-        r2 = (self.radii * self.radii).astype(np.float32)
-        for ob in scene.obstacles:
-            center = np.asarray(ob.center, dtype=np.float32)
-            half = np.asarray(ob.size, dtype=np.float64) / 2
-            reach = br + float(np.linalg.norm(half))
-            rel = bc - center
-            near = (np.einsum("mgi,mgi->mg", rel, rel) < reach * reach) & ~blocked
-            if not near.any():
-                continue
-            m_idx, g_idx = np.nonzero(near)
-            pts = self.centres[sel[m_idx, 0], sel[m_idx, 1], sel[m_idx, 2], g_idx]  # (P, S, 3)
-            # float32 throughout: centimetre-scale clearances, half the memory traffic
-            local = (pts - center) @ ob.rotation().astype(np.float32)
-            d = np.maximum(np.abs(local) - half.astype(np.float32), np.float32(0.0))
-            hit = (np.einsum("psi,psi->ps", d, d) < r2).any(axis=1)
-            blocked[m_idx[hit], g_idx[hit]] = True
-        ok = (exists & ~blocked).any(axis=1)
+        obs = scene.obstacles
+        centers = np.asarray([ob.center for ob in obs], dtype=np.float32)
+        rots = np.asarray([ob.rotation() for ob in obs], dtype=np.float32)
+        halves = np.asarray([ob.size for ob in obs], dtype=np.float32) / np.float32(2.0)
+        reach = np.linalg.norm(halves, axis=1).astype(np.float32)
         out = np.zeros_like(candidates)
-        np.bitwise_or.at(out, (sel[ok, 0], sel[ok, 1]), (1 << sel[ok, 2]).astype(np.int64))
+        _open_mask_kernel(
+            np.ascontiguousarray(candidates, dtype=np.int64),
+            self.centres,
+            self.bound_centres,
+            self.bound_radii,
+            (self.radii * self.radii).astype(np.float32),
+            centers,
+            rots,
+            halves,
+            reach,
+            out,
+        )
         return out
