@@ -66,14 +66,21 @@ class EmbeddedRedis:
     Parameters
     ----------
     data_dir:
-        Working directory of the server (its append-only file lives there); None keeps
-        nothing on disk (``--appendonly no``, for tests).
+        Working directory of the server (its append-only file lives there, fsynced on
+        every write: ``--appendfsync always``, so a killed server loses no acknowledged
+        job); None keeps nothing on disk (``--appendonly no``, for tests).
+    port, password:
+        Default: a free port and a fresh random password. Pass both to restart a server
+        on the same data (as a test of a Redis restart does).
     """
 
-    def __init__(self, data_dir: Path | None, *, port: int | None = None) -> None:
-        self.data_dir = data_dir
+    def __init__(
+        self, data_dir: Path | None, *, port: int | None = None, password: str | None = None
+    ) -> None:
+        # absolute: redis-server runs with this folder as its working directory
+        self.data_dir = None if data_dir is None else Path(data_dir).resolve()
         self.port = port or free_port()
-        self.password = secrets.token_urlsafe(24)
+        self.password = password or secrets.token_urlsafe(24)
         self.process: subprocess.Popen[bytes] | None = None
 
     @property
@@ -104,7 +111,7 @@ class EmbeddedRedis:
         if self.data_dir is None:
             args += ["--appendonly", "no"]
         else:
-            args += ["--appendonly", "yes", "--dir", str(self.data_dir)]
+            args += ["--appendonly", "yes", "--appendfsync", "always", "--dir", str(self.data_dir)]
         return args
 
     def start(self) -> EmbeddedRedis:
