@@ -18,10 +18,18 @@ from __future__ import annotations
 
 import json
 import logging
+import os
+import time
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, Literal
 
+# Imported here, in the worker process, so that each work-horse RQ forks per job starts
+# labelling at once instead of importing them again (~0.2 s a chunk). Importing creates
+# no simulator client (that happens lazily in ers.world.get_world, after the fork).
+import ompl.base  # noqa: F401
+import ompl.geometric  # noqa: F401
+import pybullet  # noqa: F401
 from redis import Redis
 from rq import get_current_job
 from rq.exceptions import NoSuchJobError
@@ -41,6 +49,19 @@ logger = logging.getLogger(__name__)
 #: How long a label's Redis keys live after it finished or failed (s); the result itself
 #: is in the durable labels store.
 LABEL_KEYS_TTL_S = 7 * 24 * 3600
+
+# Test-only fault hooks, read by :func:`label_chunk`. Never set them in production.
+#: Seconds a chunk job sleeps after planning and before storing its result, so that a
+#: test can kill its worker "in the middle of a chunk". The job first RPUSHes
+#: ``"<chunk id>:<pid>"`` onto :data:`TEST_PAUSED_KEY`.
+TEST_PAUSE_ENV = "ERS_TEST_CHUNK_PAUSE_S"
+TEST_PAUSED_KEY = "ers:test:paused"
+#: A chunk id (or ``*``): that chunk raises on every attempt.
+TEST_FAIL_ENV = "ERS_TEST_FAIL_CHUNK"
+
+
+class InjectedFault(RuntimeError):
+    """Raised by the test-only ``ERS_TEST_FAIL_CHUNK`` hook."""
 
 
 def _now() -> str:
@@ -72,9 +93,16 @@ def label_chunk(
     if conn.sismember(keys["done"], chunk_id):
         logger.info("label %s chunk %s already done", label_id, chunk_id)
         return {"label_id": label_id, "chunk": chunk_id, "skipped": True}
+    fail = os.environ.get(TEST_FAIL_ENV)
+    if fail and fail in ("*", chunk_id):
+        raise InjectedFault(f"{TEST_FAIL_ENV}: injected failure of chunk {chunk_id}")
     scene = parse_scene(scene_json)
     with ExactLabeller(_planner_config(planner_config), processes=1) as labeller:
         part = labeller.label_rows(scene, rows)
+    pause_s = float(os.environ.get(TEST_PAUSE_ENV) or 0)
+    if pause_s > 0:
+        conn.rpush(TEST_PAUSED_KEY, f"{chunk_id}:{os.getpid()}")
+        time.sleep(pause_s)
     pipe = conn.pipeline(transaction=True)
     pipe.hsetnx(keys["chunks"], chunk_id, json.dumps(part.to_json(), separators=(",", ":")))
     pipe.sadd(keys["done"], chunk_id)
