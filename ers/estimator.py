@@ -20,6 +20,7 @@ import io
 import json
 import time
 import zipfile
+import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -440,7 +441,15 @@ class ErsEstimator:
                     )
         except ModelError:
             raise
-        except (KeyError, TypeError, ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
+        except (
+            KeyError,
+            TypeError,
+            ValueError,
+            OSError,
+            EOFError,
+            zipfile.BadZipFile,
+            zlib.error,
+        ) as exc:
             raise ModelError(f"model artifact is not an ERS estimator: {exc}") from exc
         est.free_map_ = free
         est.n_training_examples_ = int(header["n_training_examples"])

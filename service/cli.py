@@ -28,6 +28,10 @@ from service.settings import Settings
 
 #: How long workers get to finish their current job on shutdown before they are killed (s).
 WORKER_STOP_TIMEOUT_S = 30.0
+#: How long an idle keep-alive connection stays open (s). uvicorn's default, 5 s, races
+#: with busy clients: one that sends its next request just as the server closes the
+#: connection gets a reset (seen under load on 2 cores in bench/load.py).
+KEEP_ALIVE_S = 75
 
 
 def _say(message: str) -> None:
@@ -188,7 +192,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             "-H 'content-type: application/json' -d @examples/scene.json"
         )
         uvicorn.Server(
-            uvicorn.Config(app, host=args.host, port=args.port, log_level="info", access_log=False)
+            uvicorn.Config(
+                app,
+                host=args.host,
+                port=args.port,
+                log_level="info",
+                access_log=False,
+                timeout_keep_alive=KEEP_ALIVE_S,
+            )
         ).run()
     except RedisStartError as exc:
         print(f"ers serve: error: {exc}", file=sys.stderr)

@@ -162,7 +162,12 @@ def install_error_handlers(app: FastAPI) -> None:
     async def on_redis_error(request: Request, exc: Exception) -> JSONResponse:
         logger.error("Redis error on %s %s: %s", request.method, request.url.path, exc)
         return _response(
-            503, "queue_unavailable", f"the job queue (Redis) is unreachable: {type(exc).__name__}"
+            503,
+            "queue_unavailable",
+            f"the job queue (Redis) is unreachable ({type(exc).__name__}); labelling and "
+            "retraining requests are refused until it is back, estimates still work. "
+            "Retry later.",
+            headers={"Retry-After": "5"},
         )
 
     async def on_unexpected(request: Request, exc: Exception) -> JSONResponse:

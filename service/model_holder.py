@@ -15,10 +15,10 @@ import time
 from dataclasses import dataclass
 
 from ers.errors import ErsError
-from ers.estimator import ErsEstimator
+from ers.estimator import ErsEstimator, ModelError
 from ers.training import load_active
-from model_store import Manifest, ModelStore
-from service.errors import Unavailable
+from model_store import IntegrityError, Manifest, ModelStore, validate_version_id
+from service.errors import Conflict, Unavailable
 from service.metrics import ServiceMetrics
 
 logger = logging.getLogger("ers.service")
@@ -80,6 +80,9 @@ class ModelHolder:
         except ErsError as exc:
             self._fail(token, f"cannot load model version {token[0]}: {exc}")
             return
+        except Exception as exc:  # noqa: BLE001 - a bad artifact must not stop serving
+            self._fail(token, f"cannot load model version {token[0]}: {type(exc).__name__}")
+            return
         self._model = LoadedModel(estimator, manifest)
         self._token = token
         self.last_error = None
@@ -99,6 +102,28 @@ class ModelHolder:
             self.metrics.model_reloads.labels("failed").inc()
         kept = self._model.manifest.version if self._model else None
         logger.error("%s; still serving %s", message, kept or "no model")
+
+    def check_loadable(self, version: str) -> None:
+        """Load ``version`` as the API would (digest checked against the manifest, then
+        the numeric arrays parsed, never unpickled) without serving it.
+
+        Raises Conflict (409) when it is refused, InvalidVersionId / VersionNotFound (404)
+        when there is no such version. The refusal is logged.
+        """
+        validate_version_id(version)
+        try:
+            data, _manifest = self.store.load_artifact(version)
+            ErsEstimator.from_verified_bytes(data)
+        except (IntegrityError, ModelError) as exc:
+            reason = str(exc)
+        except ErsError:
+            raise  # VersionNotFound: 404
+        except Exception as exc:  # noqa: BLE001 - whatever the parser hits, refuse
+            reason = f"not an ERS model ({type(exc).__name__})"
+        else:
+            return
+        logger.error("refusing to activate model version %s: %s", version, reason)
+        raise Conflict(f"refusing to activate model version {version}: {reason}")
 
     def current(self) -> LoadedModel:
         """The model to serve now; Unavailable (503) when there is none."""

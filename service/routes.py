@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import hmac
 import json
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, Depends, Header, Request, Response, status
 
@@ -16,6 +16,7 @@ from service.app import ServiceState
 from service.errors import Forbidden, NotFound, Unauthorized, Unavailable, UnsupportedMediaType
 from service.queue import JobQueue
 from service.schemas import (
+    ErrorBody,
     EstimateRequest,
     EstimateResponse,
     Health,
@@ -114,7 +115,26 @@ def wants_png(accept: str | None) -> bool:
     return png_q > json_q
 
 
-router = APIRouter()
+def _err(description: str) -> dict[str, Any]:
+    return {"model": ErrorBody, "description": description}
+
+
+#: Error responses any route may give (every error body is an ErrorBody).
+COMMON_ERRORS: dict[int | str, dict[str, Any]] = {
+    413: _err("request body larger than ERS_MAX_BODY_BYTES"),
+    422: _err("invalid request; `errors` names each field"),
+    500: _err("internal error (no details are sent; see the service log)"),
+}
+ADMIN_ERRORS: dict[int | str, dict[str, Any]] = {
+    401: _err("no X-Admin-Token header"),
+    403: _err("wrong token, or admin routes disabled"),
+}
+QUEUE_ERRORS: dict[int | str, dict[str, Any]] = {
+    503: _err("the job queue (Redis) is not configured or unreachable"),
+}
+JSON_BODY_ERRORS: dict[int | str, dict[str, Any]] = {415: _err("body is not JSON")}
+
+router = APIRouter(responses=COMMON_ERRORS)
 
 
 # --- estimate ---------------------------------------------------------------------------
@@ -126,9 +146,9 @@ router = APIRouter()
     response_model=EstimateResponse,
     responses={
         200: {"content": {PNG: {}}, "description": "JSON estimate, or a PNG heatmap"},
-        415: {"description": "body is not JSON"},
-        422: {"description": "invalid scene; the message names the field"},
-        503: {"description": "no active model"},
+        **JSON_BODY_ERRORS,
+        422: _err("invalid scene; `errors` names each field"),
+        503: _err("no active model"),
     },
     summary="Estimated ERS grid, uncertainty and recommended base pose",
 )
@@ -163,6 +183,7 @@ def estimate(
     status_code=status.HTTP_202_ACCEPTED,
     dependencies=[JsonBody],
     response_model=LabelAccepted,
+    responses={**JSON_BODY_ERRORS, **QUEUE_ERRORS},
     summary="Queue a scene for exact labelling on the workers",
 )
 def create_label(jobs: JobsDep, scene: Annotated[Scene, Body()]) -> LabelAccepted:
@@ -191,7 +212,7 @@ def list_labels(state: StateDep) -> LabelList:
     name="get_label",
     tags=["labels"],
     response_model=LabelStatus,
-    responses={404: {"description": "unknown label id"}},
+    responses={404: _err("unknown label id"), **QUEUE_ERRORS},
     summary="Status, progress and (when finished) the exact label",
 )
 def get_label(jobs: JobsDep, label_id: str) -> LabelStatus:
@@ -206,6 +227,7 @@ def get_label(jobs: JobsDep, label_id: str) -> LabelStatus:
     status_code=status.HTTP_202_ACCEPTED,
     dependencies=[Admin],
     response_model=JobAccepted,
+    responses={**ADMIN_ERRORS, **QUEUE_ERRORS},
     summary="Queue retraining on the datasets plus the labels store",
 )
 def retrain(jobs: JobsDep, body: Annotated[RetrainRequest | None, Body()] = None) -> JobAccepted:
@@ -218,7 +240,7 @@ def retrain(jobs: JobsDep, body: Annotated[RetrainRequest | None, Body()] = None
     name="get_job",
     tags=["jobs"],
     response_model=JobInfo,
-    responses={404: {"description": "unknown job id"}},
+    responses={404: _err("unknown job id"), **QUEUE_ERRORS},
     summary="Status and result of a queued job",
 )
 def get_job(jobs: JobsDep, job_id: str) -> JobInfo:
@@ -250,7 +272,7 @@ def list_models(state: StateDep) -> ModelList:
     name="get_active_model",
     tags=["models"],
     response_model=ModelInfo,
-    responses={404: {"description": "no active model"}},
+    responses={404: _err("no active model")},
 )
 def get_active_model(state: StateDep) -> ModelInfo:
     active = state.store.active_version()
@@ -265,10 +287,15 @@ def get_active_model(state: StateDep) -> ModelInfo:
     tags=["admin"],
     dependencies=[Admin],
     response_model=ModelInfo,
-    responses={404: {"description": "unknown version"}},
+    responses={
+        **ADMIN_ERRORS,
+        404: _err("unknown version (or not a version id)"),
+        409: _err("refused: the artifact fails its digest check or is not an ERS model"),
+    },
     summary="Make a version active (activating an older one is a rollback)",
 )
 def activate_model(state: StateDep, version: str) -> ModelInfo:
+    state.models.check_loadable(version)  # digest checked, then parsed; 409 if refused
     manifest = state.store.activate(version)
     state.models.refresh(force=True)
     return _model_info(manifest, manifest.version)
@@ -280,7 +307,7 @@ def activate_model(state: StateDep, version: str) -> ModelInfo:
     tags=["admin"],
     dependencies=[Admin],
     response_model=ModelInfo,
-    responses={409: {"description": "no earlier version to roll back to"}},
+    responses={**ADMIN_ERRORS, 409: _err("no earlier version to roll back to")},
     summary="Re-activate the version that was active before the current one",
 )
 def rollback_model(state: StateDep) -> ModelInfo:

@@ -165,6 +165,22 @@ class ModelList(BaseModel):
     models: list[ModelInfo]
 
 
+# --- errors -----------------------------------------------------------------------------
+
+
+class FieldError(BaseModel):
+    field: str = Field(description="dotted path of the offending field, e.g. obstacles.0.size")
+    message: str
+
+
+class ErrorBody(BaseModel):
+    """Body of every error response (see :mod:`service.errors`)."""
+
+    error: str = Field(description="stable error code, e.g. invalid_request, not_found")
+    detail: str = Field(description="what went wrong and what to do")
+    errors: list[FieldError] | None = Field(default=None, description="422 only")
+
+
 class Health(BaseModel):
     status: str
     checks: dict[str, str] = {}

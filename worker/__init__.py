@@ -12,15 +12,26 @@ DEFAULT_QUEUE = "ers"
 #: Poll interval of the worker's command channel (s). RQ uses 60 s, and its shutdown
 #: then waits on that blocked read for up to a minute before the process can exit.
 PUBSUB_POLL_S = 1.0
+#: How often a worker looks for jobs abandoned by dead workers (s); RQ's default
+#: maintenance interval is 10 minutes.
+RECOVERY_INTERVAL_S = 15
 
 
 def make_worker(queues: Sequence[str], connection: Any) -> Any:
     """RQ's default Worker (fork per job) with a short command-channel poll, reading jobs
-    with RQ's JSONSerializer as the service writes them."""
+    with RQ's JSONSerializer as the service writes them. At start-up and every
+    :data:`RECOVERY_INTERVAL_S` it requeues jobs abandoned by dead workers
+    (:func:`worker.recovery.requeue_abandoned`)."""
     from rq import Worker
     from rq.serializers import JSONSerializer
 
+    from worker.recovery import requeue_abandoned
+
     class ErsWorker(Worker):
+        def run_maintenance_tasks(self) -> None:
+            super().run_maintenance_tasks()  # type: ignore[no-untyped-call]
+            requeue_abandoned(self.connection, self.queue_names())
+
         def subscribe(self) -> None:
             self.log.info(
                 "Worker %s: subscribing to channel %s", self.name, self.pubsub_channel_name
@@ -33,7 +44,14 @@ def make_worker(queues: Sequence[str], connection: Any) -> Any:
                 exception_handler=self._pubsub_exception_handler,
             )
 
-    return ErsWorker(list(queues), connection=connection, serializer=JSONSerializer)
+    worker = ErsWorker(
+        list(queues),
+        connection=connection,
+        serializer=JSONSerializer,
+        maintenance_interval=RECOVERY_INTERVAL_S,
+    )
+    requeue_abandoned(connection, list(queues))
+    return worker
 
 
 def run_burst(redis_url: str, queues: Sequence[str] = (DEFAULT_QUEUE,)) -> bool:
@@ -48,4 +66,4 @@ def run_burst(redis_url: str, queues: Sequence[str] = (DEFAULT_QUEUE,)) -> bool:
         conn.close()
 
 
-__all__ = ["DEFAULT_QUEUE", "make_worker", "run_burst"]
+__all__ = ["DEFAULT_QUEUE", "RECOVERY_INTERVAL_S", "make_worker", "run_burst"]

@@ -12,6 +12,7 @@ that dies, and on SIGTERM or Ctrl-C asks every worker to finish its current job 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import multiprocessing as mp
 import os
@@ -26,6 +27,10 @@ from worker import DEFAULT_QUEUE
 
 #: A worker that exits sooner than this after its start is not restarted at once (s).
 RESTART_BACKOFF_S = 2.0
+#: RQ ignores a second stop signal that comes sooner than this after the first (s).
+RQ_SIGNAL_DEBOUNCE_S = 1.1
+#: After a cold-shutdown request, workers still alive after this are SIGKILLed (s).
+COLD_STOP_TIMEOUT_S = 10.0
 
 logger = logging.getLogger("ers.worker")
 
@@ -54,6 +59,8 @@ class Supervisor:
         self.stopping = 0  # signals received
         self._ctx = mp.get_context("spawn")
         self._children: list[tuple[BaseProcess, float]] = []
+        self._first_signal_at = 0.0  # monotonic s
+        self._kill_deadline = float("inf")  # monotonic s
 
     def _start_one(self) -> tuple[BaseProcess, float]:
         proc = self._ctx.Process(
@@ -63,11 +70,20 @@ class Supervisor:
         return proc, time.monotonic()
 
     def _on_signal(self, signum: int, _frame: FrameType | None) -> None:
+        """First signal: warm shutdown (each worker finishes its job, then exits). Second:
+        cold shutdown, each worker kills its work-horse and exits at once; the jobs they
+        ran are requeued by the next worker's start-up (:mod:`worker.recovery`)."""
         self.stopping += 1
-        sig = signal.SIGTERM if self.stopping == 1 else signal.SIGKILL
+        if self.stopping == 1:
+            self._first_signal_at = time.monotonic()
+        else:
+            # RQ ignores a second signal that comes within 1 s of the first.
+            time.sleep(max(0.0, self._first_signal_at + RQ_SIGNAL_DEBOUNCE_S - time.monotonic()))
+            self._kill_deadline = time.monotonic() + COLD_STOP_TIMEOUT_S
         for proc, _ in self._children:
             if proc.pid is not None and proc.is_alive():
-                os.kill(proc.pid, sig)
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(proc.pid, signal.SIGTERM)
 
     def run(self) -> int:
         signal.signal(signal.SIGTERM, self._on_signal)
@@ -79,6 +95,10 @@ class Supervisor:
         )
         while self._children:
             time.sleep(0.2)
+            if time.monotonic() > self._kill_deadline:
+                for proc, _ in self._children:
+                    if proc.pid is not None and proc.is_alive():
+                        os.kill(proc.pid, signal.SIGKILL)
             alive: list[tuple[BaseProcess, float]] = []
             for proc, started in self._children:
                 if proc.is_alive():

@@ -82,11 +82,11 @@ def datasets_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="session")
 def model_template(tmp_path_factory: pytest.TempPathFactory, datasets_dir: Path) -> Path:
     """A data dir whose model store holds one active 10-tree model."""
+    from ers.training import train_and_publish
     from model_store import ModelStore
-    from worker.retrain import train_and_publish_trees
 
     data = tmp_path_factory.mktemp("data-with-model")
-    train_and_publish_trees(
+    train_and_publish(
         ModelStore(data / "models"),
         [datasets_dir / "train"],
         datasets_dir / "eval",

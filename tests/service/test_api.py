@@ -55,6 +55,9 @@ def test_estimate_png(api: TestClient):
     assert r.headers["content-type"].startswith("application/json")
 
 
+_FAR_OBSTACLE = {"center": [1.5, 1.5, 0.1], "size": [0.1, 0.1, 0.1]}
+
+
 @pytest.mark.parametrize(
     ("body", "field"),
     [
@@ -69,6 +72,20 @@ def test_estimate_png(api: TestClient):
         ('{"top_k": 101}', "top_k"),
         ('{"current_position": [0.1]}', "current_position"),
         ('{"target": {"radius": "0.04"}}', "target.radius"),
+        ('{"grid": {"nx": 20, "ny": 201}}', "grid.ny"),
+        ('{"grid": {"nx": 20.5}}', "grid.nx"),
+        ('{"base_z": "0"}', "base_z"),
+        ('{"base_z": -Infinity}', "base_z"),
+        ('{"top_k": 2.5}', "top_k"),
+        ('{"top_k": true}', "top_k"),
+        ('{"obstacles": {"center": [0.3, 0.2, 0.1]}}', "obstacles"),
+        (json.dumps({"obstacles": [_FAR_OBSTACLE] * 65}), "obstacles"),
+        (json.dumps({"obstacles": [{**_FAR_OBSTACLE, "colour": 1}]}), "obstacles.0.colour"),
+        (
+            json.dumps({"obstacles": [{**_FAR_OBSTACLE, "quaternion": [1e300, 0, 0, 1]}]}),
+            "obstacles.0.quaternion",
+        ),
+        ('{"current_position": ["0.1", 0.2]}', "current_position"),
     ],
 )
 def test_estimate_422_names_the_field(api: TestClient, body: str, field: str):
@@ -195,6 +212,8 @@ def test_broken_new_version_keeps_old_model_serving(api: TestClient, data_dir: P
         "/v1/admin/models/not-a-version/activate",
         "/v1/admin/models/..%2F..%2Fetc/activate",
         "/v1/admin/models/%2E%2E/activate",
+        "/v1/admin/models/%2e%2e%2f%2e%2e%2fACTIVE/activate",
+        "/v1/admin/models/v0001-20260101T000000Z-deadbeef%0A/activate",
     ],
 )
 def test_unknown_version_is_404(api: TestClient, path: str):
@@ -230,13 +249,17 @@ def test_admin_routes_off_without_configured_token(
 
 
 # --- queue routes without workers -------------------------------------------------------
-@pytest.mark.parametrize("label_id", ["0" * 31, "..%2F..", "%2E%2E", "0" * 32, "x" * 32])
+@pytest.mark.parametrize(
+    "label_id", ["0" * 31, "..%2F..", "%2E%2E", "%2e%2e%2f%2e%2e%2f", "0" * 32, "x" * 32]
+)
 def test_unknown_label_is_404(data_dir: Path, datasets_dir: Path, redis_url: str, label_id: str):
     api = client(data_dir, datasets_dir, redis_url=redis_url)
     assert api.get(f"/v1/labels/{label_id}").status_code == 404
 
 
-@pytest.mark.parametrize("job_id", ["nope", "..%2F..", "a" * 200, "retrain-0"])
+@pytest.mark.parametrize(
+    "job_id", ["nope", "..%2F..", "%2e%2e%2f%2e%2e%2f", "a" * 200, "retrain-0", "rq%3Aworkers"]
+)
 def test_unknown_job_is_404(data_dir: Path, datasets_dir: Path, redis_url: str, job_id: str):
     api = client(data_dir, datasets_dir, redis_url=redis_url)
     assert api.get(f"/v1/jobs/{job_id}").status_code == 404

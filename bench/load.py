@@ -1,0 +1,215 @@
+"""Load benchmark of the service over loopback (run by hand; prints figures, no test).
+
+    .venv/bin/python bench/load.py [--duration-s 60] [--clients 50] [--data-dir DIR]
+
+1. Starts ``ers serve`` (``python -m service.cli``, 1 worker, its own Redis) on a free
+   loopback port with a temporary ``ERS_DATA_DIR`` and a generated admin token; with an
+   empty store ``serve`` first trains a model from the committed datasets (~20 s).
+2. Steady load: ``--clients`` concurrent clients (httpx.AsyncClient, keep-alive) post
+   ``/v1/estimate`` (a 20 x 20 grid) for ``--duration-s``: throughput, p50 / p99 / max
+   latency, errors (any non-200 or transport error).
+3. The same load while a retrain runs on the worker (``POST /v1/admin/retrain``,
+   activation always) and then an admin activation switches models back: the phase lasts
+   ``--duration-s`` or until both happened (at most 5 x ``--duration-s``). Target: zero
+   errors, and the responses name the old, then the new, then the old model again.
+
+Everything is bounded in time and stopped at the end (SIGTERM, then SIGKILL).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+# bench/http.py is named like the standard library's ``http`` package; run as a script
+# this folder would come first on sys.path and hide it. Keep the folder off the path.
+_HERE = Path(__file__).resolve().parent
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
+
+import argparse  # noqa: E402
+import asyncio  # noqa: E402
+import os  # noqa: E402
+import secrets  # noqa: E402
+import shutil  # noqa: E402
+import signal  # noqa: E402
+import socket  # noqa: E402
+import statistics  # noqa: E402
+import subprocess  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from collections import Counter  # noqa: E402
+from dataclasses import dataclass, field  # noqa: E402
+from typing import Any  # noqa: E402
+
+import httpx  # noqa: E402
+
+REPO = Path(__file__).resolve().parent.parent
+SCENE: dict[str, Any] = {
+    "obstacles": [{"center": [0.3, 0.2, 0.1], "size": [0.2, 0.2, 0.2], "yaw": 0.5}],
+    "table": {"center": [0.0, 0.45], "size": [2.0, 1.0]},
+    "grid": {"nx": 20, "ny": 20},
+}
+READY_TIMEOUT_S = 300.0  # s, first-model training included
+REQUEST_TIMEOUT_S = 30.0  # s, per request
+
+
+@dataclass
+class Tally:
+    latencies_s: list[float] = field(default_factory=list)
+    errors: Counter[str] = field(default_factory=Counter)
+    versions: list[str] = field(default_factory=list)  # model version per response, in order
+
+    def report(self, title: str, wall_s: float) -> None:
+        lat = sorted(self.latencies_s)
+        n = len(lat)
+        print(f"\n{title}")
+        n_err = sum(self.errors.values())
+        print(f"  requests {n + n_err}, ok {n}, errors {n_err}")
+        if n:
+            p = statistics.quantiles(lat, n=100, method="inclusive") if n > 1 else [lat[0]] * 99
+            print(f"  throughput {n / wall_s:.1f} req/s over {wall_s:.1f} s")
+            print(
+                f"  latency p50 {p[49] * 1e3:.1f} ms, p99 {p[98] * 1e3:.1f} ms, "
+                f"max {lat[-1] * 1e3:.1f} ms"
+            )
+        if self.errors:
+            print(f"  error kinds: {dict(self.errors)}")
+        runs: list[str] = []
+        for v in self.versions:
+            if not runs or runs[-1] != v:
+                runs.append(v)
+        print(f"  model versions served, in order: {' -> '.join(runs) or 'none'}")
+
+
+def free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+async def client_loop(client: httpx.AsyncClient, url: str, stop_at: list[float], tally: Tally):
+    while time.monotonic() < stop_at[0]:
+        t0 = time.perf_counter()
+        try:
+            r = await client.post(f"{url}/v1/estimate", json=SCENE)
+        except httpx.HTTPError as exc:
+            tally.errors[type(exc).__name__] += 1
+            continue
+        dt = time.perf_counter() - t0
+        if r.status_code == 200:
+            tally.latencies_s.append(dt)
+            tally.versions.append(r.json()["model_version"])
+        else:
+            tally.errors[f"HTTP {r.status_code}"] += 1
+
+
+async def admin_actions(url: str, token: str, stop_at: list[float], duration_s: float) -> None:
+    """Retrain, wait for it, then activate the previous version; extend the phase until
+    both happened (bounded)."""
+    headers = {"X-Admin-Token": token}
+    phase_end = stop_at[0]
+    hard_stop = time.monotonic() + 5 * duration_s
+    async with httpx.AsyncClient(timeout=REQUEST_TIMEOUT_S) as admin:
+        before = (await admin.get(f"{url}/v1/models/active")).json()["version"]
+        r = await admin.post(
+            f"{url}/v1/admin/retrain", headers=headers, json={"activation": "always"}
+        )
+        r.raise_for_status()
+        job_id = r.json()["id"]
+        print(f"  retrain job {job_id} queued (active: {before})", flush=True)
+        stop_at[0] = hard_stop  # keep the load on until the admin actions are done
+        while time.monotonic() < hard_stop:
+            job = (await admin.get(f"{url}/v1/jobs/{job_id}")).json()
+            if job["status"] in ("finished", "failed"):
+                break
+            await asyncio.sleep(1.0)
+        result = job.get("result") or {}
+        summary = {k: result.get(k) for k in ("version", "activated", "seconds")}
+        print(f"  retrain {job['status']}: {summary if result else job.get('error')}", flush=True)
+        await asyncio.sleep(2.0)  # serve the new model for a moment
+        r = await admin.post(f"{url}/v1/admin/models/{before}/activate", headers=headers)
+        print(f"  activate {before}: HTTP {r.status_code}", flush=True)
+        await asyncio.sleep(2.0)
+        stop_at[0] = min(hard_stop, max(time.monotonic(), phase_end))
+
+
+async def load_phase(url: str, clients: int, duration_s: float, token: str | None) -> Tally:
+    tally = Tally()
+    stop_at = [time.monotonic() + duration_s]  # a list: admin_actions may move it
+    limits = httpx.Limits(max_connections=clients, max_keepalive_connections=clients)
+    t0 = time.monotonic()
+    async with httpx.AsyncClient(timeout=REQUEST_TIMEOUT_S, limits=limits) as client:
+        tasks = [client_loop(client, url, stop_at, tally) for _ in range(clients)]
+        if token is not None:
+            tasks.append(admin_actions(url, token, stop_at, duration_s))
+        await asyncio.gather(*tasks)
+    tally.report(
+        "estimate load" + (" during retrain + activation" if token else ""),
+        time.monotonic() - t0,
+    )
+    return tally
+
+
+def wait_ready(url: str, proc: subprocess.Popen[bytes]) -> None:
+    deadline = time.monotonic() + READY_TIMEOUT_S
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise SystemExit(f"ers serve exited with {proc.returncode}")
+        try:
+            if httpx.get(f"{url}/readyz", timeout=2).status_code == 200:
+                return
+        except httpx.TransportError:
+            pass
+        time.sleep(0.5)
+    raise SystemExit("ers serve did not become ready")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--duration-s", type=float, default=60.0)
+    parser.add_argument("--clients", type=int, default=50)
+    parser.add_argument("--data-dir", type=Path, default=None, help="default: a temp dir")
+    args = parser.parse_args()
+    tmp = None if args.data_dir else Path(tempfile.mkdtemp(prefix="ers-load-"))
+    data = args.data_dir or (tmp / "data")  # type: ignore[operator]
+    token = secrets.token_urlsafe(24)
+    port = free_port()
+    url = f"http://127.0.0.1:{port}"
+    env = dict(os.environ)
+    env.pop("ERS_REDIS_URL", None)
+    env.update({"ERS_DATA_DIR": str(data), "ERS_ADMIN_TOKEN": token})
+    env.setdefault("ERS_CACHE_DIR", str(REPO / ".cache" / "ers"))
+    data.mkdir(parents=True, exist_ok=True)
+    log = open(data / "serve.log", "wb")  # noqa: SIM115 - closed below
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "service.cli", "--port", str(port), "--processes", "1"],
+        cwd=REPO,
+        env=env,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+    )
+    try:
+        t0 = time.monotonic()
+        wait_ready(url, proc)
+        print(f"ers serve ready on {url} after {time.monotonic() - t0:.1f} s (log: {log.name})")
+        print(f"{args.clients} clients, 20 x 20 grid, {args.duration_s:.0f} s per phase")
+        asyncio.run(load_phase(url, args.clients, args.duration_s, None))
+        during = asyncio.run(load_phase(url, args.clients, args.duration_s, token))
+        if sum(during.errors.values()):
+            print("\nFAIL: errors during retrain and activation")
+            return 1
+        return 0
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        log.close()
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,152 @@
+"""Fixtures and helpers of the reliability tests: real worker processes (``ers worker``'s
+supervisor), a real redis-server, the test-only fault hooks of :mod:`worker.jobs`.
+
+The service fixtures (a private redis-server, a tiny dataset and model) are reused."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from fastapi.testclient import TestClient
+from redis import Redis
+
+from service.app import create_app
+from tests.service.conftest import (  # noqa: F401 - fixtures
+    REPO,
+    SMALL_SCENE,
+    data_dir,
+    datasets_dir,
+    make_settings,
+    model_template,
+    redis_server,
+    redis_url,
+)
+from worker.jobs import TEST_PAUSE_ENV, TEST_PAUSED_KEY
+
+#: Seconds a chunk pauses (test hook) before storing its result: the window in which a
+#: test kills its worker "in the middle of a chunk".
+PAUSE_S = 2.0
+LABEL_TIMEOUT_S = 120.0  # s, a 4 x 4 labelling through faults
+
+
+def worker_env(url: str, **extra: str) -> dict[str, str]:
+    env = dict(os.environ)
+    env["ERS_REDIS_URL"] = url
+    env.setdefault("ERS_CACHE_DIR", str(REPO / ".cache" / "ers"))
+    env.update(extra)
+    return env
+
+
+def start_supervisor(
+    url: str, *, processes: int = 1, pause_s: float = PAUSE_S, **extra: str
+) -> subprocess.Popen[bytes]:
+    """``python -m worker.cli --processes N``: restarts a dead worker, warm/cold stop."""
+    env = worker_env(url, **extra)
+    if pause_s:
+        env[TEST_PAUSE_ENV] = str(pause_s)
+    return subprocess.Popen(
+        [sys.executable, "-m", "worker.cli", "--processes", str(processes)],
+        cwd=REPO,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=None if os.environ.get("ERS_TEST_WORKER_LOGS") else subprocess.DEVNULL,
+    )
+
+
+def start_burst(url: str, n: int = 1, **extra: str) -> list[subprocess.Popen[bytes]]:
+    code = "import sys; from worker import run_burst; run_burst(sys.argv[1])"
+    return [
+        subprocess.Popen([sys.executable, "-c", code, url], cwd=REPO, env=worker_env(url, **extra))
+        for _ in range(n)
+    ]
+
+
+def stop(proc: subprocess.Popen[bytes], timeout_s: float = 30.0) -> None:
+    """Stop a process we started (SIGTERM, then SIGKILL)."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def wait_paused(conn: Redis, timeout_s: float = 60.0) -> tuple[str, int]:
+    """Block until a chunk job reaches the pause hook; (chunk id, work-horse pid)."""
+    item = conn.blpop([TEST_PAUSED_KEY], timeout=timeout_s)
+    assert item is not None, "no chunk job reached the pause hook"
+    chunk, pid = item[1].decode().rsplit(":", 1)
+    return chunk, int(pid)
+
+
+def worker_pids(conn: Redis) -> list[int]:
+    """Process ids of the RQ workers registered in Redis."""
+    pids = []
+    for key in conn.smembers("rq:workers"):
+        pid = conn.hget(key, "pid")
+        if pid is not None:
+            pids.append(int(pid))
+    return pids
+
+
+def wait_label(
+    api: TestClient, label_id: str, timeout_s: float = LABEL_TIMEOUT_S
+) -> dict[str, Any]:
+    deadline = time.monotonic() + timeout_s
+    while True:
+        r = api.get(f"/v1/labels/{label_id}")
+        if r.status_code == 200:
+            doc: dict[str, Any] = r.json()
+            if doc["status"] in ("finished", "failed"):
+                return doc
+        assert time.monotonic() < deadline, f"label {label_id} not done: {r.text[:500]}"
+        time.sleep(0.2)
+
+
+def label_core(result: dict[str, Any]) -> dict[str, Any]:
+    """The parts of a label that must not depend on how it was computed."""
+    return {k: result[k] for k in ("scene", "x", "y", "ers", "cdgt", "mask", "normaliser")}
+
+
+@pytest.fixture(scope="session")
+def reference_label() -> dict[str, Any]:
+    """SMALL_SCENE labelled directly, in this process: the undisturbed result."""
+    from ers.exact import ExactLabeller
+    from ers.scene import parse_scene
+
+    with ExactLabeller(processes=1) as lab:
+        return label_core(lab.label(parse_scene(SMALL_SCENE)).to_json())
+
+
+@pytest.fixture
+def api_factory(data_dir: Path, datasets_dir: Path) -> Iterator[Any]:  # noqa: F811
+    def make(url: str, **overrides: Any) -> TestClient:
+        datasets = overrides.pop("datasets_dir", datasets_dir)
+        settings = make_settings(data_dir, datasets, redis_url=url, **overrides)
+        return TestClient(create_app(settings), raise_server_exceptions=False)
+
+    yield make
+
+
+def tree_digest(root: Path) -> dict[str, str]:
+    """Relative path -> sha256 of every file under ``root`` (directories as 'dir')."""
+    out: dict[str, str] = {}
+    if not root.exists():
+        return out
+    for path in sorted(root.rglob("*")):
+        rel = str(path.relative_to(root))
+        if path.is_dir():
+            out[rel] = "dir"
+        elif path.name != ".lock":
+            out[rel] = hashlib.sha256(path.read_bytes()).hexdigest()
+    return out
