@@ -38,18 +38,11 @@ from typing import Any  # noqa: E402
 
 import httpx  # noqa: E402
 
+from ers.scene import EXAMPLE_SCENE  # noqa: E402
+
 REPO = _HERE.parent
 
-SCENE: dict[str, Any] = {
-    "target": {"radius": 0.04, "height": 0.12},
-    "obstacles": [
-        {"center": [0.3, 0.2, 0.1], "size": [0.2, 0.2, 0.2], "yaw": 0.5},
-        {"center": [-0.25, 0.3, 0.15], "size": [0.15, 0.3, 0.3], "yaw": -0.3},
-        {"center": [0.05, 0.5, 0.1], "size": [0.3, 0.12, 0.2], "yaw": 0.1},
-    ],
-    "table": {"center": [0.0, 0.45], "size": [2.0, 1.0]},
-    "base_z": 0.0,
-}
+SCENE: dict[str, Any] = EXAMPLE_SCENE
 #: A labelling scene: obstacles beside the target but no table, so most cells are planned.
 LABEL_SCENE: dict[str, Any] = {
     "obstacles": [

@@ -43,12 +43,10 @@ from typing import Any  # noqa: E402
 
 import httpx  # noqa: E402
 
+from ers.scene import EXAMPLE_SCENE  # noqa: E402
+
 REPO = Path(__file__).resolve().parent.parent
-SCENE: dict[str, Any] = {
-    "obstacles": [{"center": [0.3, 0.2, 0.1], "size": [0.2, 0.2, 0.2], "yaw": 0.5}],
-    "table": {"center": [0.0, 0.45], "size": [2.0, 1.0]},
-    "grid": {"nx": 20, "ny": 20},
-}
+SCENE: dict[str, Any] = EXAMPLE_SCENE
 READY_TIMEOUT_S = 300.0  # s, first-model training included
 REQUEST_TIMEOUT_S = 30.0  # s, per request
 

@@ -74,22 +74,16 @@ def train_first_model(settings: Settings) -> None:
 def _show_example_estimate(settings: Settings) -> None:
     """One estimate of the example scene with the active model, as a start-up self-check."""
     from ers.estimation import estimate_document
-    from ers.scene import parse_scene
+    from ers.scene import EXAMPLE_SCENE, parse_scene
     from ers.training import load_active
     from model_store import ModelStore, StoreError
 
-    example = {
-        "target": {"radius": 0.04, "height": 0.12},
-        "obstacles": [{"center": [0.3, 0.2, 0.1], "size": [0.2, 0.2, 0.2], "yaw": 0.5}],
-        "table": {"center": [0.0, 0.45], "size": [2.0, 1.0]},
-        "base_z": 0.0,
-    }
     try:
         est, manifest = load_active(ModelStore(settings.data_dir / "models"))
     except (StoreError, ErsError) as exc:
         _say(f"no usable model yet ({exc})")
         return
-    doc = estimate_document(est, parse_scene(example), model_version=manifest.version)
+    doc = estimate_document(est, parse_scene(EXAMPLE_SCENE), model_version=manifest.version)
     best = doc["best"]
     where = (
         "nothing reachable"

@@ -485,3 +485,14 @@ def test_load_scene_errors(tmp_path: Path) -> None:
         load_scene(bad)
     assert error_fields(info.value) == ["obstacles.0"]
     assert str(bad) in str(info.value).splitlines()[0]
+
+
+def test_committed_example_file_is_the_example_scene() -> None:
+    import json
+    from pathlib import Path
+
+    from ers.scene import EXAMPLE_SCENE
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "scene.json"
+    assert json.loads(path.read_text()) == EXAMPLE_SCENE
+    parse_scene(EXAMPLE_SCENE)
