@@ -81,6 +81,13 @@ def draw_scene(ax: Any, scene: Scene) -> None:
     )
 
 
+def _imshow_ers(ax: Any, val: Any, extent: tuple[float, float, float, float]) -> Any:
+    """ERS values as cells, blue 0 to red 1 (the paper's colours), y up."""
+    return ax.imshow(
+        val, origin="lower", extent=extent, cmap="jet", vmin=0.0, vmax=1.0, interpolation="nearest"
+    )
+
+
 def render(data: dict[str, Any], *, title: str | None = None, value_key: str = "ers") -> bytes:
     """PNG bytes of the heatmap of ``data[value_key]`` with the scene drawn on top."""
     import matplotlib
@@ -98,15 +105,7 @@ def render(data: dict[str, Any], *, title: str | None = None, value_key: str = "
     extent = (x[0] - dx / 2, x[-1] + dx / 2, y[0] - dy / 2, y[-1] + dy / 2)
     fig, ax = plt.subplots(figsize=(6.4, 5.4), dpi=100)
     try:
-        im = ax.imshow(
-            val,
-            origin="lower",
-            extent=extent,
-            cmap="jet",
-            vmin=0.0,
-            vmax=1.0,
-            interpolation="nearest",
-        )
+        im = _imshow_ers(ax, val, extent)
         draw_scene(ax, scene)
         if float(val.max()) > 0.0:
             iy, ix = np.unravel_index(int(np.argmax(val)), val.shape)
@@ -167,15 +166,7 @@ def render_comparison(label: Any, est: Any, *, title: str | None = None) -> byte
     fig, axes = plt.subplots(1, 3, figsize=(16, 5.0), dpi=90, layout="constrained")
     try:
         for ax, val, name in ((axes[0], act, "exact ERS"), (axes[1], est, "estimated ERS")):
-            im = ax.imshow(
-                val,
-                origin="lower",
-                extent=extent,
-                cmap="jet",
-                vmin=0,
-                vmax=1,
-                interpolation="nearest",
-            )
+            im = _imshow_ers(ax, val, extent)
             draw_scene(ax, label.scene)
             ax.set_title(name)
             ax.set_xlabel("x (m)")
