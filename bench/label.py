@@ -2,13 +2,13 @@
 
     .venv/bin/python bench/label.py [--scenes-per-count 3] [--processes 2] [--skip-naive]
 
-1. One-time cost: capability cache (IK) and empty-scene label of the default grid, in a
-   fresh cache directory.
+1. One-time cost: capability cache (IK, per cell) and the empty-scene bound of the default
+   grid (the strongest search), in a fresh cache directory.
 2. Median / min / max seconds per default 20 x 20 scene, random scenes with 1, 5 and 9
    obstacles, all processes; planning problems decided per second.
 3. In the same run, the naive labeller on one scene: IK computed afresh, no empty-scene
    pruning, no straight-segment shortcut (every (cell, direction) with a collision-free
-   goal goes to RRT-Connect), same processes; and the ratio of the two.
+   goal goes to RRT-Connect, repair goals too), same processes; and the ratio.
 """
 
 from __future__ import annotations
@@ -24,40 +24,32 @@ from multiprocessing import get_context
 from typing import Any
 
 
-def _naive_chunk(args: tuple[str, str, list[tuple[int, int]]]) -> tuple[int, int, int]:
-    import numpy as np
-
-    from ers.exact import PlannerConfig, _load_goals, label_cells
+def _naive_chunk(args: tuple[str, list[tuple[int, int]]]) -> tuple[int, int, int]:
+    from ers.exact import PlannerConfig, label_cells
     from ers.scene import Scene
 
-    scene_json, goals_file, cells = args
-    res = label_cells(
+    scene_json, cells = args
+    out = label_cells(
         Scene.model_validate_json(scene_json),
         cells,
         config=PlannerConfig(),
-        goals=_load_goals(goals_file),
-        bound_mask=None,
+        bound=None,
         direct_first=False,
     )
-    return int(np.sum(res.cdgt)), res.stats.rrt_problems, res.stats.cells
+    return len(out.cells), sum(out.cdgt), out.stats.rrt_problems
 
 
 def naive_label(scene: Any, processes: int) -> tuple[float, int, int]:
-    import numpy as np
-
-    from ers.exact import PlannerConfig, compute_goals
-
+    """Seconds, sum of CDGT and RRT-Connect problems of the naive labeller (goals from
+    the per-cell capability cache, computed afresh in a new cache directory)."""
     t0 = time.perf_counter()
-    goals = compute_goals(scene.target, scene.base_z, scene.grid, PlannerConfig())
-    with tempfile.TemporaryDirectory() as tmp:
-        path = os.path.join(tmp, "goals.npy")
-        np.save(path, goals)
-        cells = [(iy, ix) for iy in range(scene.grid.ny) for ix in range(scene.grid.nx)]
-        tasks = [(scene.model_dump_json(), path, cells[i : i + 4]) for i in range(0, len(cells), 4)]
-        with ProcessPoolExecutor(processes, mp_context=get_context("spawn")) as pool:
-            out = list(pool.map(_naive_chunk, tasks))
-    total = sum(o[0] for o in out)
-    problems = sum(o[1] for o in out)
+    os.environ["ERS_CACHE_DIR"] = tempfile.mkdtemp(prefix="ers-bench-naive-")
+    cells = [(iy, ix) for iy in range(scene.grid.ny) for ix in range(scene.grid.nx)]
+    tasks = [(scene.model_dump_json(), cells[i : i + 4]) for i in range(0, len(cells), 4)]
+    with ProcessPoolExecutor(max_workers=processes, mp_context=get_context("spawn")) as pool:
+        out = list(pool.map(_naive_chunk, tasks))
+    total = sum(o[1] for o in out)
+    problems = sum(o[2] for o in out)
     return time.perf_counter() - t0, total, problems
 
 
@@ -101,6 +93,8 @@ def main() -> int:
                     f"  {n} obstacles, seed {500 + 10 * n + k}: {dt:6.2f} s, "
                     f"{decided} planning problems ({st['direct_successes']} straight, "
                     f"{st['rrt_problems']} RRT-Connect, {st['rrt_successes']} solved), "
+                    f"{st['goal_repairs']} goal repairs ({st['goal_repair_successes']} worked), "
+                    f"{st['path_repairs']} path repairs, "
                     f"{st['validity_checks']} collision checks, max CDGT "
                     f"{max(max(r) for r in res.cdgt)}"
                 )

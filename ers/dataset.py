@@ -7,7 +7,8 @@ and ``scene_seed``. Scene ``i`` of a dataset made with base seed ``S`` has
 ``S * 1_000_000 + i``, so datasets with different base seeds never share a scene.
 
 Generation is resumable: finished files are never rewritten, each file is written
-atomically, and a killed run continues where it stopped.
+atomically, and a killed run continues where it stopped. A file labelled by another
+labeller version or configuration is not finished: it is relabelled in place.
 """
 
 from __future__ import annotations
@@ -54,12 +55,19 @@ class GenerateReport:
     label_seconds: float
 
 
-def _is_finished(path: Path) -> bool:
+def _is_finished(path: Path, config: PlannerConfig) -> bool:
+    """A whole label made by this labeller version with this configuration (a label of
+    an older version is relabelled, atomically, so a dataset is upgraded in place)."""
     try:
         doc = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError):
         return False
-    return isinstance(doc, dict) and "ers" in doc and "scene" in doc
+    if not (isinstance(doc, dict) and "ers" in doc and "scene" in doc):
+        return False
+    prov = doc.get("provenance") or {}
+    return bool(
+        prov.get("labeller_version") == LABELLER_VERSION and prov.get("budget") == config.to_dict()
+    )
 
 
 def generate(
@@ -92,7 +100,7 @@ def generate(
     with ExactLabeller(config, processes=processes, progress=labeller_progress) as lab:
         for i in range(n_scenes):
             path = scene_file(out_dir, i)
-            if path.exists() and _is_finished(path):
+            if path.exists() and _is_finished(path, lab.config):
                 skipped += 1
             else:
                 n, seed = scene_spec(base_seed, i)

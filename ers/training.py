@@ -29,6 +29,11 @@ from ers.scene import Grid, Scene, Target
 #: Where the committed empty-scene label lives, relative to a dataset root.
 EMPTY_LABEL_NAME = "empty/scene-0000.json"
 
+#: IK goals behind the ``goal_ers`` feature: a light capability map (8 rolls, 4 seeds, no
+#: repair tier) that the feature's first ``GOALS_KEPT`` goals per direction come from; it
+#: is a feature, not the ground truth, and costs seconds instead of minutes per grid.
+FEATURE_GOALS = PlannerConfig(rolls=8, ik_seeds=4, max_goals=6, repair_rolls=0)
+
 Activation = Literal["never", "if_not_worse", "always"]
 
 
@@ -39,22 +44,30 @@ def empty_label(
     base_z: float = 0.0,
     processes: int | None = None,
 ) -> LabelResult:
-    """The exact label of the empty scene on the default grid (read or computed)."""
+    """The exact label of the empty scene on the default grid (read or computed).
+
+    The committed ``datasets/empty`` label is used when it was made by this labeller with
+    the default configuration; it also primes the labeller's cache of the empty-scene
+    bound, so that labelling a scene on the default grid does not plan the empty scene
+    again.
+    """
     import json
 
     target = target or Target()
     scene = Scene(target=target, obstacles=[], table=None, base_z=base_z, grid=Grid())
-    if datasets_root is not None:
-        path = Path(datasets_root) / EMPTY_LABEL_NAME
-        if path.exists():
-            lab = LabelResult.from_json(json.loads(path.read_text()))
-            if (
-                lab.provenance.get("labeller_version") == LABELLER_VERSION
-                and lab.scene.digest() == scene.digest()
-            ):
-                return lab
     with ExactLabeller(processes=processes) as labeller:
-        return labeller.label(scene)
+        if datasets_root is not None:
+            path = Path(datasets_root) / EMPTY_LABEL_NAME
+            if path.exists():
+                lab = LabelResult.from_json(json.loads(path.read_text()))
+                if (
+                    lab.provenance.get("labeller_version") == LABELLER_VERSION
+                    and lab.scene.digest() == scene.digest()
+                    and lab.provenance.get("budget") == labeller.config.to_dict()
+                ):
+                    labeller.prime_bound(lab)
+                    return lab
+        return labeller.empty_label(target, base_z)
 
 
 def write_empty_label(datasets_root: Path, processes: int | None = None) -> Path:
@@ -69,12 +82,12 @@ def free_map(
 ) -> FreeMap:
     """The empty-scene map with the goal spheres of the capability cache (computed with
     the exact labeller's IK and PyBullet when not cached)."""
-    from ers.exact import _load_goals, goals_path
+    from ers.exact import grid_goals
     from ers.goalcheck import GoalSpheres
 
     target = target or Target()
     label = empty_label(datasets_root, target=target, base_z=base_z)
-    goals = _load_goals(str(goals_path(target, base_z, Grid(), PlannerConfig())))
+    goals = grid_goals(target, base_z, Grid(), FEATURE_GOALS)
     return FreeMap.from_label(label, GoalSpheres.from_goals(goals, Grid(), base_z))
 
 

@@ -7,6 +7,7 @@ bad input; no stack trace is printed for an error the user can fix.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import sys
@@ -67,12 +68,11 @@ class _Progress:
 def _planner_config(args: argparse.Namespace) -> Any:
     from ers.exact import PlannerConfig
 
-    kwargs: dict[str, Any] = {}
-    if args.max_iterations is not None:
-        kwargs["max_iterations"] = args.max_iterations
-    if args.seed is not None:
-        kwargs["seed"] = args.seed
-    return PlannerConfig(**kwargs)
+    names = ("max_iterations", "seed", "rolls", "ik_seeds", "max_goals", "repair_rolls")
+    kwargs: dict[str, Any] = {
+        name: getattr(args, name) for name in names if getattr(args, name, None) is not None
+    }
+    return PlannerConfig(**kwargs)  # refuses out-of-range values, naming the field
 
 
 def _scene_with_grid(scene: Any, args: argparse.Namespace) -> Any:
@@ -97,14 +97,21 @@ def cmd_scene_random(args: argparse.Namespace) -> int:
     return 0
 
 
+#: The committed empty-scene label (relative to the working directory, as the other
+#: dataset defaults): when it matches the labeller it primes the empty-scene bound.
+EMPTY_LABEL = Path("datasets/empty/scene-0000.json")
+
+
 def run_label(scene: Any, args: argparse.Namespace) -> Any:
-    from ers.exact import ExactLabeller
+    from ers.exact import ExactLabeller, LabelResult
 
     progress = _Progress(not args.quiet)
     try:
         with ExactLabeller(
             _planner_config(args), processes=args.processes, progress=progress
         ) as lab:
+            if EMPTY_LABEL.exists():
+                lab.prime_bound(LabelResult.from_json(json.loads(EMPTY_LABEL.read_text())))
             return lab.label(scene)
     finally:
         progress.close()
@@ -406,9 +413,22 @@ def _add_label_options(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--max-iterations",
-        type=_positive_int(1, 1_000_000),
+        type=int,
         default=None,
-        help="RRT-Connect iterations per planning problem (default 300)",
+        help="RRT-Connect iterations per planning problem, 1..100000 (default 300)",
+    )
+    p.add_argument(
+        "--rolls", type=int, default=None, help="goal rolls about the approach axis (default 32)"
+    )
+    p.add_argument("--ik-seeds", type=int, default=None, help="IK seeds per goal (default 12)")
+    p.add_argument(
+        "--max-goals", type=int, default=None, help="goals kept per cell and direction (default 32)"
+    )
+    p.add_argument(
+        "--repair-rolls",
+        type=int,
+        default=None,
+        help="rolls of the goal-repair search, 0 = off (default 96)",
     )
     p.add_argument("--seed", type=_positive_int(0, 2**31 - 1), default=None, help="planner seed")
     p.add_argument("--quiet", action="store_true", help="no progress bars")

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import copy
+import json
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -34,3 +36,17 @@ def example_scene() -> Scene:
 def empty_scene() -> Scene:
     """Default target, no obstacles, no table, default grid."""
     return Scene()
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _bound_primed_from_the_committed_empty_label() -> None:
+    """The committed ``datasets/empty`` label is the labeller's empty-scene bound of the
+    default grid: priming the cache with it spares every test run (and CI) minutes of
+    planning the empty scene for the normaliser. A stale label primes nothing."""
+    path = Path(__file__).resolve().parents[1] / "datasets" / "empty" / "scene-0000.json"
+    if not path.exists():
+        return
+    from ers.exact import ExactLabeller, LabelResult
+
+    with ExactLabeller(processes=1) as lab:
+        lab.prime_bound(LabelResult.from_json(json.loads(path.read_text())))

@@ -15,10 +15,11 @@ from ers.exact import (
     LabelResult,
     PartialLabel,
     PlannerConfig,
-    _rrt_connect,
+    cell_goals,
     cell_paths,
-    goals_path,
+    grid_goals,
     merge_partials,
+    rrt_connect,
     start_configuration,
 )
 from ers.generate import random_scene
@@ -55,7 +56,7 @@ def test_start_configuration_faces_the_target() -> None:
 def test_cells_beyond_reach_are_zero(labeller: ExactLabeller) -> None:
     far = Grid(x_min=1.0, x_max=1.6, y_min=-0.3, y_max=0.3, nx=3, ny=3)
     scene = _scene([], grid=far)
-    goals = np.load(goals_path(scene.target, scene.base_z, far, labeller.config))
+    goals = grid_goals(scene.target, scene.base_z, far, labeller.config)
     assert np.isnan(goals).all()
     part = labeller.label_rows(scene, range(3))
     assert part.cdgt == [[0, 0, 0]] * 3
@@ -63,7 +64,7 @@ def test_cells_beyond_reach_are_zero(labeller: ExactLabeller) -> None:
 
 
 def test_empty_scene_has_reachable_cells(labeller: ExactLabeller) -> None:
-    cdgt, mask, _ = labeller.free_label(Scene().target, 0.0, SMALL_GRID)
+    cdgt, mask = labeller.free_label(Scene().target, 0.0, SMALL_GRID)
     assert cdgt.max() >= 5
     assert all(int(m).bit_count() == c for m, c in zip(mask.ravel(), cdgt.ravel(), strict=True))
 
@@ -166,7 +167,7 @@ def test_label_document_round_trip_and_shape(labeller: ExactLabeller) -> None:
 
 
 def test_normaliser_comes_from_the_default_grid(labeller: ExactLabeller) -> None:
-    cdgt, _, _ = labeller.free_label(Scene().target, 0.0, Grid())
+    cdgt, _ = labeller.free_label(Scene().target, 0.0, Grid())
     assert labeller.normaliser(Scene().target, 0.0) == int(cdgt.max())
     assert 1 <= cdgt.max() <= 17
 
@@ -179,13 +180,13 @@ def test_rrt_connect_reproduces_with_the_same_seed() -> None:
     x, y = SMALL_GRID.points()[1, 1]
     world.set_base(float(x), float(y), 0.0)
     start = start_configuration((x, y))
-    goals = np.load(goals_path(scene.target, 0.0, SMALL_GRID, PlannerConfig()))[1, 1]
+    goals = cell_goals(scene.target, 0.0, (float(x), float(y)), PlannerConfig()).goals
     goals = goals[~np.isnan(goals[:, :, 0])]
     goals = goals[[world.is_valid(g) for g in goals]]
     assert len(goals)
     cfg = PlannerConfig(max_iterations=2000)
-    p1 = _rrt_connect(world.is_valid, start, goals, cfg, 12345)
-    p2 = _rrt_connect(world.is_valid, start, goals, cfg, 12345)
+    p1 = rrt_connect(world.is_valid, start, goals, cfg, 12345)
+    p2 = rrt_connect(world.is_valid, start, goals, cfg, 12345)
     assert p1 is not None and p2 is not None
     assert len(p1) == len(p2)
     assert all(np.array_equal(a, b) for a, b in zip(p1, p2, strict=True))
@@ -231,3 +232,136 @@ def test_adding_an_obstacle_never_raises_a_cell_beyond_the_reported_rate() -> No
     rate = violations / cells
     print(f"monotonicity: {violations} of {cells} cells rose ({100 * rate:.2f} %)")
     assert rate <= 0.01
+
+
+# --------------------------------------------------------------------------- issue 8
+@pytest.mark.parametrize(
+    "field,value",
+    [("rolls", -4), ("ik_seeds", 0), ("max_iterations", 10**9), ("max_goals", 0)],
+)
+def test_bad_configurations_are_refused_naming_the_field(field: str, value: int) -> None:
+    with pytest.raises(PlanningError, match=f"{field}=.*out of range"):
+        PlannerConfig(**{field: value})  # type: ignore[arg-type]
+
+
+def test_unknown_config_fields_are_refused() -> None:
+    with pytest.raises(PlanningError, match="unknown field.*rols"):
+        PlannerConfig.from_dict({"rols": 8})
+
+
+def test_goal_cache_key_holds_only_what_changes_the_goals() -> None:
+    from ers.exact.capability import goals_key
+
+    t = Scene().target
+    base = goals_key(t, 0.0, PlannerConfig())
+    assert goals_key(t, 0.0, PlannerConfig(max_iterations=3000, path_repairs=0)) == base
+    assert goals_key(t, 0.0, PlannerConfig(rolls=16)) != base
+    assert goals_key(t, 0.05, PlannerConfig()) != base
+
+
+def test_cached_goals_cover_the_free_roll() -> None:
+    """The goals of a top-down grasp from a cell in reach spread over the roll."""
+    xy = (float(SMALL_GRID.points()[1, 1, 0]), float(SMALL_GRID.points()[1, 1, 1]))
+    goals = cell_goals(Scene().target, 0.0, xy, PlannerConfig())
+    k = 4  # straight down (0, 0, -1)
+    g = goals.cached(k)
+    assert len(g) >= 8
+    pose = arm.fk(g)
+    # roll = angle of the hand's x axis about the approach axis (world z here)
+    roll = np.arctan2(pose[:, 1, 0], pose[:, 0, 0])
+    spread = np.unique(np.round(np.degrees(roll) / 22.5).astype(int) % 16)
+    assert len(spread) >= 8, f"rolls covered: {sorted(spread.tolist())}"
+    # repair goals are new goals, not copies of cached ones
+    rep = goals.repairs(k)
+    if len(rep):
+        dist = np.max(np.abs(rep[:, None, :] - g[None, :, :]), axis=2).min(axis=1)
+        assert (dist > 0.05).all()
+
+
+def test_goals_are_computed_only_for_the_cells_labelled(
+    tmp_path: object, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("ERS_CACHE_DIR", str(tmp_path))
+    grid = Grid(x_min=0.3, x_max=0.5, y_min=-0.1, y_max=0.1, nx=2, ny=1)
+    with ExactLabeller(processes=1) as lab:
+        lab.label_rows(Scene(grid=grid), [0])
+    from pathlib import Path
+
+    files = sorted(p.name for p in Path(str(tmp_path)).glob("goals-*/*.npz"))
+    assert len(files) == 2, files
+
+
+def test_a_corrupt_goal_cache_file_is_rebuilt_not_used(
+    tmp_path: object, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from pathlib import Path
+
+    from ers.exact import capability
+
+    monkeypatch.setenv("ERS_CACHE_DIR", str(tmp_path))
+    xy = (0.4, 0.0)
+    cfg = PlannerConfig(rolls=4, ik_seeds=2, max_goals=4, repair_rolls=0)
+    good = capability.compute_cell_goals(Scene().target, 0.0, xy, cfg)
+    capability._MEMO.clear()
+    capability.cell_goals(Scene().target, 0.0, xy, cfg)
+    (path,) = Path(str(tmp_path)).glob("goals-*/*.npz")
+    raw = bytearray(path.read_bytes())
+    raw[-200] ^= 0xFF  # flip bits inside the stored arrays
+    path.write_bytes(bytes(raw))
+    capability._MEMO.clear()
+    again = capability.cell_goals(Scene().target, 0.0, xy, cfg)
+    np.testing.assert_array_equal(again.goals, good.goals)
+    capability._MEMO.clear()
+    path.write_bytes(b"not a numpy file")
+    assert np.array_equal(
+        capability.cell_goals(Scene().target, 0.0, xy, cfg).goals, good.goals, equal_nan=True
+    )
+    # and the rebuilt file is whole again
+    assert (
+        capability._read(
+            path, capability.goals_key(Scene().target, 0.0, cfg), capability.cell_tag(*xy), cfg
+        )
+        is not None
+    )
+
+
+def test_a_path_failing_the_dense_check_is_repaired() -> None:
+    """A thin wall in joint space that the planner's 0.05 rad motion checks step over but
+    the 0.02 rad re-check catches: the path is re-planned from its last valid state at the
+    dense step, not discarded."""
+    from ers.exact import CellPlanner, PlanStats
+
+    def valid(q: np.ndarray) -> bool:
+        # wall at q0 in [0.500, 0.512] except a gap where q1 > 0.6
+        return not (0.5 <= q[0] <= 0.512 and q[1] < 0.6)
+
+    start = np.array([0.0, 0.0, 1.5, 0.0, 3.0, 0.0])
+    goal = np.array([1.0, 0.0, 1.5, 0.0, 3.0, 0.0])
+    cfg = PlannerConfig(max_iterations=3000, path_repairs=3)
+    repaired = 0
+    for seed in range(1, 9):
+        stats = PlanStats()
+        planner = CellPlanner(valid, cfg, stats, direct_first=False)
+        path = planner.plan_path(start, goal[None, :], seed)
+        assert path is not None
+        # the returned path passes a re-check at 0.005 rad
+        for a, b in zip(path[:-1], path[1:], strict=True):
+            for t in np.linspace(0, 1, 1 + math.ceil(np.linalg.norm(b - a) / 0.005)):
+                assert valid(a + t * (b - a))
+        repaired += stats.path_repair_successes
+    assert repaired >= 1, "no path needed repair: the wall is too thick for this test"
+
+
+def test_repair_never_depends_on_which_goals_collided(labeller: ExactLabeller) -> None:
+    """The goal sets are a function of the cell alone: a scene with more obstacles can
+    only remove goals, so the repair tier cannot make it rise above the scene with fewer."""
+    pts = SMALL_GRID.points()
+    xy = (float(pts[2, 1, 0]), float(pts[2, 1, 1]))
+    a = cell_goals(Scene().target, 0.0, xy, labeller.config)
+    b = cell_goals(Scene().target, 0.0, xy, labeller.config)
+    assert a is b or np.array_equal(a.goals, b.goals, equal_nan=True)
+    more = random_scene(3, 31).with_grid(SMALL_GRID)
+    less = more.with_obstacles(more.obstacles[:-1])
+    la = np.asarray(labeller.label_rows(less, range(4)).cdgt)
+    lb = np.asarray(labeller.label_rows(more, range(4)).cdgt)
+    assert (lb > la).sum() <= 1

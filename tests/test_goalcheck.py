@@ -5,10 +5,11 @@ from __future__ import annotations
 import numpy as np
 
 from ers.directions import FULL_MASK, N_DIRECTIONS
-from ers.exact import PlannerConfig, _load_goals, goals_path
+from ers.exact import grid_goals
 from ers.generate import random_scene
 from ers.goalcheck import GOALS_KEPT, GoalSpheres, link_spheres
 from ers.scene import Grid, Scene
+from ers.training import FEATURE_GOALS
 from ers.world import get_world
 
 GRID = Grid(x_min=-0.9, x_max=0.9, y_min=-0.9, y_max=0.9, nx=6, ny=6)
@@ -21,7 +22,7 @@ def test_spheres_cover_the_link_cylinders() -> None:
 
 
 def test_no_obstacle_keeps_every_candidate() -> None:
-    goals = _load_goals(str(goals_path(Scene().target, 0.0, GRID, PlannerConfig())))
+    goals = grid_goals(Scene().target, 0.0, GRID, FEATURE_GOALS)
     spheres = GoalSpheres.from_goals(goals, GRID, 0.0)
     cand = np.full((GRID.ny, GRID.nx), FULL_MASK, dtype=np.int64)
     assert (spheres.open_mask(Scene(grid=GRID), cand) == cand).all()
@@ -29,7 +30,7 @@ def test_no_obstacle_keeps_every_candidate() -> None:
 
 def test_agrees_with_pybullet_on_goal_validity() -> None:
     """Per (cell, direction): some kept goal collision-free, by spheres vs by PyBullet."""
-    goals = _load_goals(str(goals_path(Scene().target, 0.0, GRID, PlannerConfig())))
+    goals = grid_goals(Scene().target, 0.0, GRID, FEATURE_GOALS)
     spheres = GoalSpheres.from_goals(goals, GRID, 0.0)
     world = get_world()
     pts = GRID.points()

@@ -76,7 +76,7 @@ def _connection() -> Redis:
 
 
 def _planner_config(config: dict[str, Any] | None) -> PlannerConfig:
-    return PlannerConfig(**config) if config else PlannerConfig()
+    return PlannerConfig.from_dict(config) if config else PlannerConfig()
 
 
 def label_chunk(

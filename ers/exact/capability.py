@@ -1,0 +1,337 @@
+"""Capability cache: the IK goals of every (cell, direction), valid without obstacles.
+
+Goals depend only on the arm, the target, the base height, the cell's position and the
+configuration's goal fields (:data:`ers.exact.config.GOAL_FIELDS`), never on the planning
+budget. They are computed **per cell** (a custom grid pays only for its own cells), in
+one batch per cell (so any process computes bit-identical goals), and stored as one file
+per cell under ``ERS_CACHE_DIR`` shared by every process on the machine. Each file carries
+the sha256 of its arrays and of its key: a corrupt or foreign file is rebuilt, never used.
+
+Two tiers per (cell, direction):
+
+* **cached goals**: ``rolls`` rolls about the approach axis x ``ik_seeds`` seeds, up to
+  ``max_goals`` distinct ones, first the nearest to the start of each roll (so the set
+  covers the free roll), then the nearest others;
+* **repair goals**: a denser search (``repair_rolls`` rolls half a step off the first
+  ones, ``repair_seeds`` other seeds), up to ``max_repair_goals`` not duplicating cached
+  goals. The labeller tries them for a direction whose cached goals gave no path in the
+  scene. The set is a function of the cell alone, never of which goals collided, so
+  adding an obstacle can only remove goals (the labeller stays monotone).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import math
+from collections import OrderedDict
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+
+from ers import arm
+from ers.directions import APPROACH_DIRECTIONS, N_DIRECTIONS
+from ers.exact.config import LABELLER_VERSION, PlannerConfig, cache_dir, digest
+from ers.fileio import atomic_write_bytes
+from ers.scene import Grid, Scene, Target
+
+FloatArray = npt.NDArray[np.float64]
+
+#: Two IK solutions closer than this in every joint are the same goal (rad). Below the
+#: roll step of 32 rolls (0.196 rad), so neighbouring rolls stay distinct goals.
+DISTINCT_GOAL_RAD = 0.1
+#: Offset of the repair search's random IK seeds from the cached goals' stream.
+_REPAIR_SEED_OFFSET = 7919
+
+
+# --------------------------------------------------------------------------- geometry
+def start_configuration(base_xy: Sequence[float]) -> FloatArray:
+    """JACO Home with joint 1 turned so that the arm faces the target (at the origin).
+
+    Joint 1 turns about -z of the base, so turning the arm by +psi (counter-clockwise)
+    is q1 - psi.
+    """
+    psi = math.atan2(-float(base_xy[1]), -float(base_xy[0]))
+    q = np.array(arm.HOME, dtype=np.float64)
+    q[0] = q[0] - psi
+    return q
+
+
+def planning_bounds(start: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Joint bounds used for planning from ``start`` (rad).
+
+    Revolute joints keep their limits; continuous joints may turn half a turn either way
+    from the start, which is as far as any sensible motion goes.
+    """
+    lo = np.array(arm.LOWER, dtype=np.float64)
+    hi = np.array(arm.UPPER, dtype=np.float64)
+    cont = np.asarray(arm.CONTINUOUS, dtype=bool)
+    lo[cont] = start[cont] - math.pi
+    hi[cont] = start[cont] + math.pi
+    return lo, hi
+
+
+def grasp_positions(target: Target, standoff_m: float) -> FloatArray:
+    """End-effector origin of each direction's grasp pose, world frame (17, 3), m."""
+    grasp = np.array([0.0, 0.0, target.height / 2.0])
+    return grasp[None, :] - standoff_m * APPROACH_DIRECTIONS
+
+
+def seed_set(n: int, rng_seed: int) -> FloatArray:
+    rng = np.random.default_rng(rng_seed)
+    seeds = [np.asarray(arm.HOME, dtype=np.float64), np.asarray(arm.VERTICAL, dtype=np.float64)]
+    if n > 2:
+        seeds.extend(arm.random_seeds(n - 2, rng))
+    return np.asarray(seeds[:n], dtype=np.float64)
+
+
+# --------------------------------------------------------------------------- one cell
+@dataclass(frozen=True)
+class CellGoals:
+    """Goals of one cell: ``goals`` (17, max_goals, 6) and ``repair`` (17, max_repair, 6),
+    rad, NaN-padded, each row sorted by joint-space distance to the start."""
+
+    goals: FloatArray
+    repair: FloatArray
+
+    def cached(self, k: int) -> FloatArray:
+        g = self.goals[k]
+        return np.asarray(g[~np.isnan(g[:, 0])], dtype=np.float64)
+
+    def repairs(self, k: int) -> FloatArray:
+        g = self.repair[k]
+        return np.asarray(g[~np.isnan(g[:, 0])], dtype=np.float64)
+
+    def has_any(self, k: int) -> bool:
+        return bool(~np.isnan(self.goals[k, 0, 0]) or ~np.isnan(self.repair[k, 0, 0]))
+
+
+def solve_directions(
+    pos: FloatArray,
+    rolls: FloatArray,
+    seeds: FloatArray,
+    config: PlannerConfig,
+    only: npt.NDArray[np.bool_] | None = None,
+) -> tuple[FloatArray, npt.NDArray[np.bool_], npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    """IK of every (reachable direction, roll) from every seed, checked by FK.
+
+    ``pos`` (17, 3) are the grasp positions in the base frame (m); ``only`` limits the
+    directions solved. Returns q (M, 6), ok (M,), the direction (M,) and roll index (M,)
+    of each solution.
+    """
+    shoulder = np.array([0.0, 0.0, arm.SHOULDER_HEIGHT_M])
+    reach = np.linalg.norm(pos - shoulder, axis=-1) <= arm.REACH_M + config.pos_tol_m
+    if only is not None:
+        reach &= only
+    dirs = np.flatnonzero(reach)
+    if len(dirs) == 0 or len(rolls) == 0:
+        empty = np.zeros((0, 6))
+        return empty, np.zeros(0, bool), np.zeros(0, np.int64), np.zeros(0, np.int64)
+    rot = arm.grasp_rotation(APPROACH_DIRECTIONS[dirs][:, None, :], rolls[None, :])
+    n_r = len(rolls)
+    flat_rot = rot.reshape(-1, 3, 3)
+    flat_pos = np.repeat(pos[dirs], n_r, axis=0)
+    q, _ = arm.solve_ik(flat_pos, flat_rot, seeds)  # (D*R, S, 6)
+    pose = arm.fk(q)
+    perr = np.linalg.norm(pose[..., :3, 3] - flat_pos[:, None, :], axis=-1)
+    zerr = np.arccos(
+        np.clip(np.sum(pose[..., :3, 2] * flat_rot[:, None, :, 2], axis=-1), -1.0, 1.0)
+    )
+    # The solver aims at 0.1 mm; a goal counts when its pose is within the grasp
+    # tolerance (DESIGN: 1 cm, 3 degrees of the approach axis; roll is free).
+    in_limits = np.all((q >= arm.LOWER) & (q <= arm.UPPER), axis=-1)
+    ok = in_limits & (perr <= config.pos_tol_m) & (zerr <= config.rot_tol_rad)
+    s = seeds.shape[0]
+    direction = np.repeat(np.repeat(dirs, n_r), s)
+    roll = np.repeat(np.tile(np.arange(n_r), len(dirs)), s)
+    return q.reshape(-1, 6), ok.reshape(-1), direction, roll
+
+
+def select_goals(
+    cand: FloatArray,
+    roll: npt.NDArray[np.int64],
+    start: FloatArray,
+    valid: Callable[[FloatArray], bool],
+    limit: int,
+    exclude: FloatArray,
+    *,
+    distinct_rad: float = DISTINCT_GOAL_RAD,
+) -> FloatArray:
+    """Up to ``limit`` distinct valid goals: the nearest of each roll, then the nearest
+    others; sorted by distance to ``start``. ``exclude`` are goals already kept."""
+    if len(cand) == 0:
+        return np.zeros((0, 6))
+    cand = arm.wrap_to_nearest(cand, start)
+    dist = np.linalg.norm(cand - start, axis=1)
+    order = np.argsort(dist, kind="stable")
+    kept: list[FloatArray] = []
+    others = [e for e in exclude]
+    rejected: set[int] = set()
+    rolls_done: set[int] = set()
+
+    def distinct(c: FloatArray) -> bool:
+        pool = kept + others
+        if not pool:
+            return True
+        return bool(np.min(np.max(np.abs(np.asarray(pool) - c), axis=1)) > distinct_rad)
+
+    for sweep in (0, 1):
+        for i in order:
+            if len(kept) == limit:
+                break
+            i = int(i)
+            if i in rejected or (sweep == 0 and int(roll[i]) in rolls_done):
+                continue
+            c = cand[i]
+            if not distinct(c) or not valid(c):
+                rejected.add(i)
+                continue
+            kept.append(c)
+            rejected.add(i)  # never kept twice
+            rolls_done.add(int(roll[i]))
+    if not kept:
+        return np.zeros((0, 6))
+    arr = np.asarray(kept)
+    return np.asarray(arr[np.argsort(np.linalg.norm(arr - start, axis=1), kind="stable")])
+
+
+def compute_cell_goals(
+    target: Target, base_z: float, xy: tuple[float, float], config: PlannerConfig
+) -> CellGoals:
+    """Both goal tiers of the cell at ``xy`` (m), checked valid in the empty world
+    (support plane, target, self-collision)."""
+    from ers.world import get_world
+
+    x, y = xy
+    base = np.array([x, y, base_z])
+    pos = grasp_positions(target, config.standoff_m) - base[None, :]  # (17, 3) base frame
+    start = start_configuration(xy)
+    world = get_world()
+    world.set_scene(Scene(target=target, obstacles=[], table=None, base_z=base_z))
+    world.set_base(x, y, base_z)
+    goals = np.full((N_DIRECTIONS, config.max_goals, 6), np.nan)
+    repair = np.full((N_DIRECTIONS, config.max_repair_goals, 6), np.nan)
+
+    step = 2.0 * math.pi / config.rolls
+    q1, ok1, d1, r1 = solve_directions(
+        pos,
+        np.arange(config.rolls, dtype=np.float64) * step,
+        seed_set(config.ik_seeds, config.seed),
+        config,
+    )
+    for k in range(N_DIRECTIONS):
+        sel = (d1 == k) & ok1
+        kept = select_goals(
+            q1[sel], r1[sel], start, world.is_valid, config.max_goals, np.zeros((0, 6))
+        )
+        goals[k, : len(kept)] = kept
+    if config.repair_rolls > 0:
+        rstep = 2.0 * math.pi / config.repair_rolls
+        rolls2 = (np.arange(config.repair_rolls, dtype=np.float64) + 0.5) * rstep
+        seeds2 = seed_set(config.repair_seeds, config.seed + _REPAIR_SEED_OFFSET)
+        q2, ok2, d2, r2 = solve_directions(pos, rolls2, seeds2, config)
+        for k in range(N_DIRECTIONS):
+            sel = (d2 == k) & ok2
+            have = goals[k][~np.isnan(goals[k, :, 0])]
+            kept = select_goals(
+                q2[sel], r2[sel], start, world.is_valid, config.max_repair_goals, have
+            )
+            repair[k, : len(kept)] = kept
+    return CellGoals(goals=goals, repair=repair)
+
+
+# --------------------------------------------------------------------------- disk cache
+def goals_key(target: Target, base_z: float, config: PlannerConfig) -> str:
+    """Key of the capability cache: only what changes the goals."""
+    return digest(
+        {
+            "kind": "goals",
+            "labeller": LABELLER_VERSION,
+            "arm": arm.arm_model_hash(),
+            "target": target.model_dump(),
+            "base_z": base_z,
+            "config": config.goal_dict(),
+        }
+    )[:24]
+
+
+def cell_tag(x: float, y: float) -> str:
+    """File-name tag of a cell centre (m), exact to 1e-9 m."""
+    return f"{round(x, 9):+.9f}_{round(y, 9):+.9f}"
+
+
+def _check(key: str, tag: str, goals: FloatArray, repair: FloatArray) -> npt.NDArray[np.uint8]:
+    h = hashlib.sha256(f"{key}/{tag}".encode())
+    h.update(np.ascontiguousarray(goals).tobytes())
+    h.update(np.ascontiguousarray(repair).tobytes())
+    return np.frombuffer(h.digest(), dtype=np.uint8)
+
+
+def _read(path: Path, key: str, tag: str, config: PlannerConfig) -> CellGoals | None:
+    """The cached goals, or None when the file is missing, corrupt or not ours."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            goals = np.asarray(data["goals"], dtype=np.float64)
+            repair = np.asarray(data["repair"], dtype=np.float64)
+            check = np.asarray(data["check"], dtype=np.uint8)
+    except (OSError, ValueError, KeyError, EOFError):
+        return None
+    shapes_ok = goals.shape == (N_DIRECTIONS, config.max_goals, 6) and repair.shape == (
+        N_DIRECTIONS,
+        config.max_repair_goals,
+        6,
+    )
+    if not shapes_ok or not np.array_equal(check, _check(key, tag, goals, repair)):
+        return None
+    return CellGoals(goals=goals, repair=repair)
+
+
+#: Goals already loaded by this process: (key, tag) -> CellGoals (bounded LRU).
+_MEMO: OrderedDict[tuple[str, str], CellGoals] = OrderedDict()
+_MEMO_CELLS = 2048
+
+
+def cell_goals(
+    target: Target, base_z: float, xy: tuple[float, float], config: PlannerConfig
+) -> CellGoals:
+    """The goals of one cell, from this process's memo, the disk cache, or computed
+    (and stored atomically). A corrupt cache file is rebuilt."""
+    key = goals_key(target, base_z, config)
+    tag = cell_tag(*xy)
+    hit = _MEMO.get((key, tag))
+    if hit is not None:
+        _MEMO.move_to_end((key, tag))
+        return hit
+    path = cache_dir() / f"goals-{key}" / f"{tag}.npz"
+    found = _read(path, key, tag, config) if path.exists() else None
+    if found is None:
+        found = compute_cell_goals(target, base_z, xy, config)
+        buf = io.BytesIO()
+        np.savez(
+            buf,
+            goals=found.goals,
+            repair=found.repair,
+            check=_check(key, tag, found.goals, found.repair),
+        )
+        atomic_write_bytes(path, buf.getvalue())
+    _MEMO[(key, tag)] = found
+    if len(_MEMO) > _MEMO_CELLS:
+        _MEMO.popitem(last=False)
+    return found
+
+
+def grid_goals(
+    target: Target, base_z: float, grid: Grid, config: PlannerConfig | None = None
+) -> FloatArray:
+    """Cached goals of every cell of ``grid``: (ny, nx, 17, max_goals, 6), rad, NaN-padded."""
+    config = config or PlannerConfig()
+    pts = grid.points()
+    out = np.full((grid.ny, grid.nx, N_DIRECTIONS, config.max_goals, 6), np.nan)
+    for iy in range(grid.ny):
+        for ix in range(grid.nx):
+            xy = (float(pts[iy, ix, 0]), float(pts[iy, ix, 1]))
+            out[iy, ix] = cell_goals(target, base_z, xy, config).goals
+    return out

@@ -1,0 +1,172 @@
+"""The exact labeller's configuration: every field with its unit, validated on creation.
+
+The fields split in two groups, and caches are keyed only on the group that changes
+what they hold: the **goal fields** fix the inverse-kinematics goals of the capability
+cache; the **planning fields** fix what the planner does with them. The empty-scene bound
+depends on both.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ers.errors import PlanningError
+
+#: Bumped whenever a change to the labeller can change a label; part of every cache key
+#: and of the provenance of every label. 2: dense roll goals, goal repair, path repair,
+#: a stronger empty-scene bound.
+LABELLER_VERSION = "2"
+
+#: Fields that fix the capability cache (IK goals); the others only change planning.
+GOAL_FIELDS = (
+    "rolls",
+    "ik_seeds",
+    "max_goals",
+    "repair_rolls",
+    "repair_seeds",
+    "max_repair_goals",
+    "standoff_m",
+    "pos_tol_m",
+    "rot_tol_rad",
+    "seed",
+)
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Everything that fixes the exact labeller's answers. Recorded in every label.
+
+    Attributes
+    ----------
+    max_iterations:
+        RRT-Connect iterations per planning problem (a count, so runs are reproducible
+        whatever the machine's load).
+    range_rad:
+        RRT-Connect's maximum extension per step, joint-space distance (rad).
+    motion_step_rad:
+        Collision-checking step along a motion while planning (joint-space L2, rad).
+    dense_step_rad:
+        Step of the re-validation of every counted path (rad); at most
+        ``motion_step_rad``.
+    rolls:
+        Rolls about the approach axis of the cached goals, evenly spaced over 2 pi.
+    ik_seeds:
+        Seed configurations per IK problem (Home, Vertical, then seeded random ones).
+    max_goals:
+        Distinct cached goals kept per (cell, direction): first the nearest to the start
+        of each roll (so the set covers the free roll), then the nearest others.
+    repair_rolls:
+        Rolls of the goal-repair search (offset by half a step from ``rolls``), tried for a
+        (cell, direction) whose cached goals gave no path in the scene; 0 turns repair off.
+    repair_seeds:
+        IK seeds of the goal-repair search (another random stream than ``ik_seeds``).
+    max_repair_goals:
+        Distinct repair goals kept per (cell, direction), not duplicating cached ones.
+    path_repairs:
+        Re-plans from the last valid state allowed when a found path fails the dense
+        re-check (0: such a path is discarded).
+    bound_iterations_factor, bound_seeds:
+        The empty-scene bound is planned with every goal (cached and repair), with
+        ``max_iterations * bound_iterations_factor`` iterations and up to ``bound_seeds``
+        RRT-Connect seeds per problem: the strongest search, since it bounds every scene.
+    standoff_m:
+        Distance of the end-effector origin from the grasp point along -d (m).
+    pos_tol_m, rot_tol_rad:
+        Tolerance of a goal configuration's grasp pose (DESIGN: 1 cm, 3 degrees).
+    seed:
+        Root seed of the IK seeds and of every planning problem.
+    """
+
+    max_iterations: int = 300
+    range_rad: float = 1.0
+    motion_step_rad: float = 0.05
+    dense_step_rad: float = 0.02
+    rolls: int = 32
+    ik_seeds: int = 12
+    max_goals: int = 32
+    repair_rolls: int = 96
+    repair_seeds: int = 12
+    max_repair_goals: int = 48
+    path_repairs: int = 3
+    bound_iterations_factor: int = 10
+    bound_seeds: int = 3
+    standoff_m: float = 0.0
+    pos_tol_m: float = 0.01
+    rot_tol_rad: float = math.radians(3.0)
+    seed: int = 1
+
+    def __post_init__(self) -> None:
+        checks: list[tuple[str, bool, str]] = [
+            ("max_iterations", 1 <= self.max_iterations <= 100_000, "1..100000"),
+            ("range_rad", 0.01 <= self.range_rad <= 10.0, "0.01..10 rad"),
+            ("motion_step_rad", 0.001 <= self.motion_step_rad <= 0.5, "0.001..0.5 rad"),
+            (
+                "dense_step_rad",
+                0.001 <= self.dense_step_rad <= self.motion_step_rad,
+                "0.001 rad..motion_step_rad",
+            ),
+            ("rolls", 1 <= self.rolls <= 256, "1..256"),
+            ("ik_seeds", 1 <= self.ik_seeds <= 64, "1..64"),
+            ("max_goals", 1 <= self.max_goals <= 128, "1..128"),
+            ("repair_rolls", 0 <= self.repair_rolls <= 512, "0..512"),
+            ("repair_seeds", 1 <= self.repair_seeds <= 64, "1..64"),
+            ("max_repair_goals", 1 <= self.max_repair_goals <= 256, "1..256"),
+            ("path_repairs", 0 <= self.path_repairs <= 20, "0..20"),
+            ("bound_iterations_factor", 1 <= self.bound_iterations_factor <= 100, "1..100"),
+            ("bound_seeds", 1 <= self.bound_seeds <= 10, "1..10"),
+            ("standoff_m", 0.0 <= self.standoff_m <= 0.5, "0..0.5 m"),
+            ("pos_tol_m", 0.0 < self.pos_tol_m <= 0.05, "(0, 0.05] m"),
+            ("rot_tol_rad", 0.0 < self.rot_tol_rad <= 0.2, "(0, 0.2] rad"),
+            ("seed", 0 <= self.seed < 2**31, "0..2^31-1"),
+        ]
+        for name, ok, allowed in checks:
+            value = getattr(self, name)
+            wrong_type = isinstance(value, bool) or not isinstance(value, (int, float))
+            if wrong_type or (isinstance(value, float) and not math.isfinite(value)) or not ok:
+                raise PlanningError(
+                    f"planner config: {name}={value!r} is out of range (allowed {allowed})"
+                )
+        ints = [f.name for f in dataclasses.fields(self) if f.type in ("int", int)]
+        for name in ints:
+            if not isinstance(getattr(self, name), int):
+                raise PlanningError(f"planner config: {name} must be an integer")
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def goal_dict(self) -> dict[str, Any]:
+        """The fields that fix the capability cache."""
+        return {k: getattr(self, k) for k in GOAL_FIELDS}
+
+    def digest(self) -> str:
+        return digest(self.to_dict())
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> PlannerConfig:
+        """From a JSON object; unknown fields are refused with their names."""
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise PlanningError(f"planner config: unknown field(s) {', '.join(unknown)}")
+        return cls(**data)
+
+
+def digest(obj: Any) -> str:
+    """sha256 of the canonical JSON of ``obj``."""
+    text = json.dumps(obj, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def cache_dir() -> Path:
+    """Where capability maps and empty-scene labels are cached (``ERS_CACHE_DIR``)."""
+    root = os.environ.get("ERS_CACHE_DIR")
+    path = Path(root) if root else Path.home() / ".cache" / "ers"
+    path.mkdir(parents=True, exist_ok=True)
+    return path

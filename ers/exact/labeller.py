@@ -1,0 +1,602 @@
+"""The exact labeller: cells of a scene over local processes, the empty-scene bound, the
+label document and the merge of row subsets.
+
+Per (cell, direction): the empty-scene bound says whether the direction can work at all
+(DESIGN eq. 1); the cached goals valid in the scene are tried by straight segment, then
+RRT-Connect; when they give no path the repair goals are tried the same way. Every
+counted path passes the dense re-check (repaired when it does not). The bound itself is
+planned with the strongest search (every goal, a 10x budget, several seeds), once per
+cell, and cached per cell.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import multiprocessing as mp
+import os
+import time
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from ers import arm
+from ers.directions import APPROACH_DIRECTIONS, FULL_MASK, N_DIRECTIONS
+from ers.errors import PlanningError, SceneError
+from ers.exact.capability import cell_goals, cell_tag, start_configuration
+from ers.exact.config import LABELLER_VERSION, PlannerConfig, cache_dir, digest
+from ers.exact.planning import CellPlanner, JointPath, PlanStats, problem_seed
+from ers.fileio import atomic_write_bytes
+from ers.masks import base_infeasible, table_masked
+from ers.scene import Grid, Scene, Target
+
+IntArray = npt.NDArray[np.int64]
+Cell = tuple[int, int]  # (row iy, column ix)
+
+
+# --------------------------------------------------------------------------- one cell
+def _cell_xy(grid: Grid, iy: int, ix: int) -> tuple[float, float]:
+    pts = grid.points()
+    return float(pts[iy, ix, 0]), float(pts[iy, ix, 1])
+
+
+def plan_cell(
+    world: Any,
+    planner: CellPlanner,
+    scene: Scene,
+    iy: int,
+    ix: int,
+    allowed: int,
+    *,
+    strong: bool = False,
+) -> dict[int, JointPath]:
+    """The counted path of every working direction of one cell (direction -> path).
+
+    ``allowed`` is the mask of directions to try; ``strong`` is the empty-scene bound's
+    search (every goal, ``bound_iterations_factor`` x the budget, ``bound_seeds`` seeds).
+    """
+    config = planner.config
+    xy = _cell_xy(scene.grid, iy, ix)
+    goals = cell_goals(scene.target, scene.base_z, xy, config)
+    found: dict[int, JointPath] = {}
+    if not any(goals.has_any(k) for k in range(N_DIRECTIONS)):
+        return found
+    world.set_base(xy[0], xy[1], scene.base_z)
+    start = start_configuration(xy)
+    if not planner.check(start):
+        return found
+    planner.stats.cells_planned += 1
+    tag = cell_tag(*xy)
+    for k in range(N_DIRECTIONS):
+        if not (allowed >> k & 1) or not goals.has_any(k):
+            continue
+        ok1 = planner.valid_goals(goals.cached(k))
+        path = planner.plan_path(start, ok1, problem_seed(config, tag, k))
+        ok2 = np.zeros((0, 6))
+        if path is None and config.repair_rolls > 0 and len(goals.repairs(k)):
+            planner.stats.goal_repairs += 1
+            ok2 = planner.valid_goals(goals.repairs(k))
+            path = planner.plan_path(start, ok2, problem_seed(config, tag, k, "repair"))
+            if path is not None:
+                planner.stats.goal_repair_successes += 1
+        if path is None and strong:
+            every = np.concatenate([ok1, ok2]) if len(ok2) else ok1
+            for t in range(config.bound_seeds if len(every) else 0):
+                path = planner.plan_path(
+                    start,
+                    every,
+                    problem_seed(config, tag, k, f"bound{t}"),
+                    iterations=config.max_iterations * config.bound_iterations_factor,
+                    direct=False,
+                )
+                if path is not None:
+                    break
+        if path is not None:
+            found[k] = path
+    return found
+
+
+@dataclass
+class CellLabels:
+    """CDGT and direction masks for a subset of a grid's cells."""
+
+    cells: list[Cell]
+    cdgt: list[int]
+    mask: list[int]
+    stats: PlanStats = field(default_factory=PlanStats)
+
+
+def label_cells(
+    scene: Scene,
+    cells: Iterable[Cell],
+    *,
+    config: PlannerConfig,
+    bound: dict[Cell, int] | None,
+    strong: bool = False,
+    direct_first: bool = True,
+) -> CellLabels:
+    """Label cells of ``scene.grid`` in this process. ``bound`` maps a cell to the
+    directions that may be tried there (the empty scene's mask), or None to try all 17."""
+    from ers.world import get_world
+
+    world = get_world()
+    world.set_scene(scene)
+    stats = PlanStats()
+    planner = CellPlanner(world.is_valid, config, stats, direct_first=direct_first)
+    out = CellLabels(cells=[], cdgt=[], mask=[], stats=stats)
+    cell_list = list(cells)
+    pts = scene.grid.points()
+    xy = np.asarray([pts[i, j] for i, j in cell_list]).reshape(-1, 2)
+    skip = base_infeasible(scene, xy) | table_masked(scene, xy)
+    for n, (iy, ix) in enumerate(cell_list):
+        stats.cells += 1
+        allowed = FULL_MASK if bound is None else int(bound[(iy, ix)])
+        m = 0
+        if not skip[n] and allowed:
+            if bound is not None and not scene.obstacles:
+                m = allowed  # the empty scene's label is its bound
+            else:
+                paths = plan_cell(world, planner, scene, iy, ix, allowed, strong=strong)
+                m = sum(1 << k for k in paths)
+        out.cells.append((iy, ix))
+        out.mask.append(m)
+        out.cdgt.append(m.bit_count())
+    return out
+
+
+def cell_paths(
+    scene: Scene, iy: int, ix: int, *, config: PlannerConfig | None = None
+) -> dict[int, JointPath]:
+    """Counted paths of one cell, all 17 directions tried (for inspection and tests).
+
+    Each path is a list of joint configurations (rad) from the start configuration to a
+    goal; the arm base is at the cell, yaw 0. Infeasible and table cells give {}.
+    """
+    from ers.world import get_world
+
+    config = config or PlannerConfig()
+    pt = scene.grid.points()[iy, ix][None, :]
+    if base_infeasible(scene, pt)[0] or table_masked(scene, pt)[0]:
+        return {}
+    world = get_world()
+    world.set_scene(scene)
+    planner = CellPlanner(world.is_valid, config, PlanStats())
+    return plan_cell(world, planner, scene, iy, ix, FULL_MASK)
+
+
+# --------------------------------------------------------------------------- the bound
+def bound_key(target: Target, base_z: float, config: PlannerConfig) -> str:
+    """Key of the empty-scene bound: the goals and the whole planner configuration."""
+    return digest(
+        {
+            "kind": "bound",
+            "labeller": LABELLER_VERSION,
+            "arm": arm.arm_model_hash(),
+            "target": target.model_dump(),
+            "base_z": base_z,
+            "config": config.to_dict(),
+        }
+    )[:24]
+
+
+def _bound_file(key: str, xy: tuple[float, float]) -> Path:
+    return cache_dir() / f"bound-{key}" / f"{cell_tag(*xy)}.json"
+
+
+def _bound_check(key: str, tag: str, mask: int) -> str:
+    return hashlib.sha256(f"{key}/{tag}/{mask}".encode()).hexdigest()[:32]
+
+
+def read_bound(key: str, xy: tuple[float, float]) -> int | None:
+    """The cached bound of a cell, or None (missing, corrupt, or another key's)."""
+    path = _bound_file(key, xy)
+    try:
+        doc = json.loads(path.read_text())
+        mask = int(doc["mask"])
+        ok = 0 <= mask <= FULL_MASK and doc["check"] == _bound_check(key, cell_tag(*xy), mask)
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return mask if ok else None
+
+
+def write_bound(key: str, xy: tuple[float, float], mask: int) -> None:
+    doc = {"mask": int(mask), "check": _bound_check(key, cell_tag(*xy), int(mask))}
+    atomic_write_bytes(_bound_file(key, xy), json.dumps(doc).encode())
+
+
+def empty_scene(scene: Scene) -> Scene:
+    """The same target, base height and grid with no obstacles and no table."""
+    return Scene(
+        target=scene.target, obstacles=[], table=None, base_z=scene.base_z, grid=scene.grid
+    )
+
+
+# --------------------------------------------------------------------------- processes
+#: (mode "bound" or "scene", scene JSON, config, cells, bound as [[iy, ix, mask], ...])
+Task = tuple[str, str, dict[str, Any], list[Cell], list[list[int]] | None]
+
+
+def _chunk_worker(task: Task) -> CellLabels:
+    mode, scene_json, config_dict, cells, bound_rows = task
+    scene = Scene.model_validate_json(scene_json)
+    config = PlannerConfig(**config_dict)
+    if mode == "bound":
+        # the bound of a cell is its own: no table, every base position planned
+        res = label_cells(scene, cells, config=config, bound=None, strong=True)
+        key = bound_key(scene.target, scene.base_z, config)
+        for (iy, ix), m in zip(res.cells, res.mask, strict=True):
+            write_bound(key, _cell_xy(scene.grid, iy, ix), m)
+        return res
+    bound = None if bound_rows is None else {(r[0], r[1]): r[2] for r in bound_rows}
+    return label_cells(scene, cells, config=config, bound=bound)
+
+
+def default_processes() -> int:
+    return max(1, os.cpu_count() or 1)
+
+
+def _extend(total: CellLabels, part: CellLabels) -> None:
+    total.cells.extend(part.cells)
+    total.cdgt.extend(part.cdgt)
+    total.mask.extend(part.mask)
+    total.stats.add(part.stats)
+
+
+# --------------------------------------------------------------------------- documents
+#: progress(stage, cells_done, cells_total); stage is "empty scene" or "scene".
+ProgressFn = Callable[[str, int, int], None]
+
+
+@dataclass
+class PartialLabel:
+    """CDGT and masks of some rows of a scene's grid; see :func:`merge_partials`."""
+
+    rows: list[int]
+    cdgt: list[list[int]]  # len(rows) x nx
+    mask: list[list[int]]
+    stats: dict[str, int]
+    seconds: float
+
+    def to_json(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> PartialLabel:
+        return cls(
+            rows=[int(r) for r in data["rows"]],
+            cdgt=[[int(v) for v in row] for row in data["cdgt"]],
+            mask=[[int(v) for v in row] for row in data["mask"]],
+            stats={str(k): int(v) for k, v in data.get("stats", {}).items()},
+            seconds=float(data.get("seconds", 0.0)),
+        )
+
+
+@dataclass
+class LabelResult:
+    """The exact label of a scene: ny rows of nx values, x/y are cell centres (m)."""
+
+    scene: Scene
+    x: list[float]
+    y: list[float]
+    ers: list[list[float]]
+    cdgt: list[list[int]]
+    mask: list[list[int]]
+    normaliser: int
+    provenance: dict[str, Any]
+
+    def to_json(self) -> dict[str, Any]:
+        from ers.directions import direction_label
+
+        return {
+            "scene": self.scene.to_json_dict(),
+            "x": self.x,
+            "y": self.y,
+            "ers": self.ers,
+            "cdgt": self.cdgt,
+            "mask": self.mask,
+            "normaliser": self.normaliser,
+            "directions": [
+                {"bit": k, "name": direction_label(k), "vector": APPROACH_DIRECTIONS[k].tolist()}
+                for k in range(N_DIRECTIONS)
+            ],
+            "provenance": self.provenance,
+        }
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> LabelResult:
+        try:
+            scene = Scene.model_validate(data["scene"])
+            return cls(
+                scene=scene,
+                x=[float(v) for v in data["x"]],
+                y=[float(v) for v in data["y"]],
+                ers=[[float(v) for v in row] for row in data["ers"]],
+                cdgt=[[int(v) for v in row] for row in data["cdgt"]],
+                mask=[[int(v) for v in row] for row in data["mask"]],
+                normaliser=int(data["normaliser"]),
+                provenance=dict(data.get("provenance", {})),
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            raise SceneError(f"not a label document: {exc}") from exc
+
+    def best_cell(self) -> tuple[int, int] | None:
+        """(row, column) of the highest ERS (first in row-major order), None if all 0."""
+        arr = np.asarray(self.ers)
+        if arr.size == 0 or float(arr.max()) <= 0.0:
+            return None
+        iy, ix = np.unravel_index(int(np.argmax(arr)), arr.shape)
+        return int(iy), int(ix)
+
+
+def code_version() -> str:
+    try:
+        from importlib.metadata import version
+
+        pkg = version("ers-placement")
+    except Exception:  # noqa: BLE001 - metadata missing when run from a bare checkout
+        pkg = "unknown"
+    return f"ers-placement {pkg}, labeller {LABELLER_VERSION}"
+
+
+def bound_provenance(config: PlannerConfig) -> dict[str, Any]:
+    """How the empty-scene bound is made (recorded in every label)."""
+    return {
+        "search": "cached + repair goals, straight segments, then RRT-Connect with "
+        f"{config.max_iterations * config.bound_iterations_factor} iterations and up to "
+        f"{config.bound_seeds} seeds, paths re-checked at {config.dense_step_rad} rad",
+        "iterations": config.max_iterations * config.bound_iterations_factor,
+        "seeds": config.bound_seeds,
+    }
+
+
+# --------------------------------------------------------------------------- labeller
+class ExactLabeller:
+    """Labels scenes exactly, over ``processes`` local processes (a spawn pool, made lazily).
+
+    Use as a context manager so that the pool is shut down::
+
+        with ExactLabeller(processes=2) as lab:
+            result = lab.label(scene)
+    """
+
+    def __init__(
+        self,
+        config: PlannerConfig | None = None,
+        *,
+        processes: int | None = None,
+        progress: ProgressFn | None = None,
+        cells_per_task: int = 4,
+    ) -> None:
+        self.config = config or PlannerConfig()
+        self.processes = default_processes() if processes is None else int(processes)
+        if not 1 <= self.processes <= 256:
+            raise PlanningError(f"processes must be 1..256, got {self.processes}")
+        self.progress = progress
+        self.cells_per_task = cells_per_task
+        self._pool: ProcessPoolExecutor | None = None
+
+    def __enter__(self) -> ExactLabeller:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+    # ------------------------------------------------------------------ internals
+    def _map(self, tasks: list[Task]) -> Iterable[CellLabels]:
+        if self.processes <= 1 or len(tasks) <= 1:
+            return map(_chunk_worker, tasks)
+        if self._pool is None:
+            self._pool = ProcessPoolExecutor(
+                max_workers=self.processes, mp_context=mp.get_context("spawn")
+            )
+        return self._pool.map(_chunk_worker, tasks)
+
+    def _run(
+        self,
+        mode: str,
+        scene: Scene,
+        cells: list[Cell],
+        bound: dict[Cell, int] | None,
+        stage: str,
+    ) -> CellLabels:
+        scene_json = scene.model_dump_json()
+        step = self.cells_per_task
+        tasks: list[Task] = []
+        for i in range(0, len(cells), step):
+            chunk = cells[i : i + step]
+            rows = None if bound is None else [[iy, ix, bound[(iy, ix)]] for iy, ix in chunk]
+            tasks.append((mode, scene_json, self.config.to_dict(), chunk, rows))
+        total = CellLabels(cells=[], cdgt=[], mask=[])
+        if self.progress:
+            self.progress(stage, 0, len(cells))
+        for part in self._map(tasks):
+            _extend(total, part)
+            if self.progress:
+                self.progress(stage, len(total.cells), len(cells))
+        return total
+
+    # ------------------------------------------------------------------ the bound
+    def bound(
+        self, target: Target, base_z: float, grid: Grid, cells: Sequence[Cell]
+    ) -> dict[Cell, int]:
+        """The empty-scene mask of each cell (cached per cell; missing cells are planned
+        with the strongest search, over the pool)."""
+        key = bound_key(target, base_z, self.config)
+        out: dict[Cell, int] = {}
+        missing: list[Cell] = []
+        for iy, ix in cells:
+            m = read_bound(key, _cell_xy(grid, iy, ix))
+            if m is None:
+                missing.append((iy, ix))
+            else:
+                out[(iy, ix)] = m
+        if missing:
+            scene = Scene(target=target, obstacles=[], table=None, base_z=base_z, grid=grid)
+            res = self._run("bound", scene, missing, None, "empty scene")
+            out.update(zip(res.cells, res.mask, strict=True))
+        return out
+
+    def free_label(self, target: Target, base_z: float, grid: Grid) -> tuple[IntArray, IntArray]:
+        """CDGT and mask (ny, nx) of the empty scene on ``grid`` (the bound)."""
+        cells = [(iy, ix) for iy in range(grid.ny) for ix in range(grid.nx)]
+        bound = self.bound(target, base_z, grid, cells)
+        mask = np.zeros((grid.ny, grid.nx), dtype=np.int64)
+        for (iy, ix), m in bound.items():
+            mask[iy, ix] = m
+        cdgt = np.vectorize(lambda v: int(v).bit_count(), otypes=[np.int64])(mask)
+        return cdgt, mask
+
+    def normaliser(self, target: Target, base_z: float) -> int:
+        """max CDGT of the empty scene over the default grid (DESIGN section 2)."""
+        key = bound_key(target, base_z, self.config)
+        path = cache_dir() / f"normaliser-{key}.json"
+        try:
+            doc = json.loads(path.read_text())
+            if doc.get("key") == key and 1 <= int(doc["normaliser"]) <= N_DIRECTIONS:
+                return int(doc["normaliser"])
+        except (OSError, ValueError, KeyError, TypeError):
+            pass
+        cdgt, _ = self.free_label(target, base_z, Grid())
+        value = int(cdgt.max())
+        atomic_write_bytes(path, json.dumps({"key": key, "normaliser": value}).encode())
+        return value
+
+    def empty_label(self, target: Target, base_z: float, grid: Grid | None = None) -> LabelResult:
+        """The label of the scene without obstacles: the bound itself."""
+        grid = grid or Grid()
+        t0 = time.perf_counter()
+        scene = Scene(target=target, obstacles=[], table=None, base_z=base_z, grid=grid)
+        return self.label(scene, _t0=t0)
+
+    def prime_bound(self, label: LabelResult) -> int:
+        """Store the bound of every cell of an empty-scene label made with this
+        configuration (e.g. the committed ``datasets/empty``); returns the cells stored,
+        0 when the label does not match (another version, configuration or scene)."""
+        prov = label.provenance
+        scene = label.scene
+        if (
+            scene.obstacles
+            or scene.table is not None
+            or prov.get("labeller_version") != LABELLER_VERSION
+            or prov.get("arm_model_hash") != arm.arm_model_hash()
+            or prov.get("budget") != self.config.to_dict()
+            or prov.get("bound_key") != bound_key(scene.target, scene.base_z, self.config)
+        ):
+            return 0
+        key = bound_key(scene.target, scene.base_z, self.config)
+        pts = scene.grid.points()
+        feasible = ~base_infeasible(scene, pts.reshape(-1, 2)).reshape(pts.shape[:2])
+        n = 0
+        for iy in range(scene.grid.ny):
+            for ix in range(scene.grid.nx):
+                xy = _cell_xy(scene.grid, iy, ix)
+                if feasible[iy, ix] and read_bound(key, xy) is None:
+                    write_bound(key, xy, int(label.mask[iy][ix]))
+                    n += 1
+        return n
+
+    # ------------------------------------------------------------------ labelling
+    def label_rows(self, scene: Scene, rows: Sequence[int]) -> PartialLabel:
+        """Label the given rows of ``scene.grid`` (any subset, any order)."""
+        t0 = time.perf_counter()
+        grid = scene.grid
+        rows = sorted(set(int(r) for r in rows))
+        if any(not 0 <= r < grid.ny for r in rows):
+            raise SceneError(f"rows must be within 0..{grid.ny - 1}, got {rows}")
+        cells = [(iy, ix) for iy in rows for ix in range(grid.nx)]
+        bound = self.bound(scene.target, scene.base_z, grid, cells)
+        res = self._run("scene", scene, cells, bound, "scene")
+        cdgt = np.zeros((grid.ny, grid.nx), dtype=np.int64)
+        mask = np.zeros((grid.ny, grid.nx), dtype=np.int64)
+        for (iy, ix), c, m in zip(res.cells, res.cdgt, res.mask, strict=True):
+            cdgt[iy, ix] = c
+            mask[iy, ix] = m
+        return PartialLabel(
+            rows=rows,
+            cdgt=[cdgt[r].tolist() for r in rows],
+            mask=[mask[r].tolist() for r in rows],
+            stats=dataclasses.asdict(res.stats),
+            seconds=time.perf_counter() - t0,
+        )
+
+    def merge(self, scene: Scene, parts: Sequence[PartialLabel]) -> LabelResult:
+        return merge_partials(
+            scene, parts, config=self.config, normaliser=self.normaliser(scene.target, scene.base_z)
+        )
+
+    def label(self, scene: Scene, *, _t0: float | None = None) -> LabelResult:
+        """The whole grid of ``scene``."""
+        t0 = time.perf_counter() if _t0 is None else _t0
+        norm = self.normaliser(scene.target, scene.base_z)
+        part = self.label_rows(scene, range(scene.grid.ny))
+        res = merge_partials(scene, [part], config=self.config, normaliser=norm)
+        res.provenance["seconds"] = round(time.perf_counter() - t0, 3)
+        res.provenance["processes"] = self.processes
+        return res
+
+
+def merge_partials(
+    scene: Scene, parts: Sequence[PartialLabel], *, config: PlannerConfig, normaliser: int
+) -> LabelResult:
+    """Join row subsets into one label; every row exactly once."""
+    grid = scene.grid
+    cdgt = np.full((grid.ny, grid.nx), -1, dtype=np.int64)
+    mask = np.zeros((grid.ny, grid.nx), dtype=np.int64)
+    stats = PlanStats()
+    seconds = 0.0
+    for part in parts:
+        for r, crow, mrow in zip(part.rows, part.cdgt, part.mask, strict=True):
+            if not 0 <= r < grid.ny or len(crow) != grid.nx or len(mrow) != grid.nx:
+                raise PlanningError(
+                    f"partial label row {r} does not fit a {grid.ny}x{grid.nx} grid"
+                )
+            if cdgt[r, 0] >= 0:
+                raise PlanningError(f"row {r} appears in more than one partial label")
+            cdgt[r] = crow
+            mask[r] = mrow
+        stats.add(
+            PlanStats(
+                **{k: v for k, v in part.stats.items() if k in PlanStats.__dataclass_fields__}
+            )
+        )
+        seconds += part.seconds
+    missing = [r for r in range(grid.ny) if cdgt[r, 0] < 0]
+    if missing:
+        raise PlanningError(f"rows {missing} are missing from the partial labels")
+    if normaliser > 0:
+        ers = np.minimum(cdgt / float(normaliser), 1.0)
+    else:
+        ers = np.zeros_like(cdgt, dtype=np.float64)
+    provenance = {
+        "code_version": code_version(),
+        "labeller_version": LABELLER_VERSION,
+        "arm_model_hash": arm.arm_model_hash(),
+        "budget": config.to_dict(),
+        "seed": config.seed,
+        "bound": bound_provenance(config),
+        "bound_key": bound_key(scene.target, scene.base_z, config),
+        "scene_digest": scene.digest(),
+        "planning_seconds": round(seconds, 3),
+        "stats": dataclasses.asdict(stats),
+    }
+    return LabelResult(
+        scene=scene,
+        x=[float(v) for v in grid.xs()],
+        y=[float(v) for v in grid.ys()],
+        ers=ers.tolist(),
+        cdgt=cdgt.tolist(),
+        mask=mask.tolist(),
+        normaliser=int(normaliser),
+        provenance=provenance,
+    )
