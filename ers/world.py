@@ -26,9 +26,13 @@ from ers.scene import Scene
 
 FloatArray = npt.NDArray[np.float64]
 
-#: Contact distance below which two shapes count as colliding (m). Negative distances are
-#: penetrations; 0 is touching. A tiny positive margin makes grazing contacts count.
-COLLISION_MARGIN_M = 0.0
+#: Contact distance below which two shapes count as colliding in the labeller's checks
+#: (m). Negative distances are penetrations, 0 is touching. PyBullet's persistent contact
+#: manifolds make distances within about 0.1 mm depend on the previously checked state
+#: (a grazing state can pass after one state and fail after another), so the labeller
+#: keeps half a millimetre of clearance: what it counts is collision-free by the strict
+#: definition (margin 0) whatever the order of the checks.
+COLLISION_MARGIN_M = 0.0005
 
 _JOINTS = [0, 1, 2, 3, 4, 5]
 _PLANE_HALF_EXTENT_M = 50.0
@@ -172,7 +176,7 @@ class CollisionWorld:
             return False
         return True
 
-    def is_valid_independent(self, q: FloatArray | list[float]) -> bool:
+    def is_valid_independent(self, q: FloatArray | list[float], margin_m: float = 0.0) -> bool:
         """The same predicate computed another way (pairwise ``getClosestPoints``).
 
         Used to re-check counted paths and in tests, so that an error in the fast
@@ -187,20 +191,20 @@ class CollisionWorld:
                 if body == self.target_id and link in self.hand_links:
                     continue
                 pts = p.getClosestPoints(
-                    self.arm_id, body, COLLISION_MARGIN_M, linkIndexA=link, physicsClientId=cid
+                    self.arm_id, body, margin_m, linkIndexA=link, physicsClientId=cid
                 )
-                if any(pt[8] <= COLLISION_MARGIN_M for pt in pts):
+                if any(pt[8] <= margin_m for pt in pts):
                     return False
         for ia, ib in self.self_collision_pairs():
             pts = p.getClosestPoints(
                 self.arm_id,
                 self.arm_id,
-                COLLISION_MARGIN_M,
+                margin_m,
                 linkIndexA=ia,
                 linkIndexB=ib,
                 physicsClientId=cid,
             )
-            if any(pt[8] <= COLLISION_MARGIN_M for pt in pts):
+            if any(pt[8] <= margin_m for pt in pts):
                 return False
         return True
 

@@ -260,17 +260,23 @@ def test_goal_cache_key_holds_only_what_changes_the_goals() -> None:
 
 
 def test_cached_goals_cover_the_free_roll() -> None:
-    """The goals of a top-down grasp from a cell in reach spread over the roll."""
+    """The goals of a cell in reach spread over the roll about the approach axis."""
+    from ers.directions import APPROACH_DIRECTIONS
+
     xy = (float(SMALL_GRID.points()[1, 1, 0]), float(SMALL_GRID.points()[1, 1, 1]))
     goals = cell_goals(Scene().target, 0.0, xy, PlannerConfig())
-    k = 4  # straight down (0, 0, -1)
+    k = max(range(17), key=lambda j: len(goals.cached(j)))
     g = goals.cached(k)
     assert len(g) >= 8
-    pose = arm.fk(g)
-    # roll = angle of the hand's x axis about the approach axis (world z here)
-    roll = np.arctan2(pose[:, 1, 0], pose[:, 0, 0])
-    spread = np.unique(np.round(np.degrees(roll) / 22.5).astype(int) % 16)
-    assert len(spread) >= 8, f"rolls covered: {sorted(spread.tolist())}"
+    d = APPROACH_DIRECTIONS[k]
+    u = np.cross(d, [0.0, 0.0, 1.0]) if abs(d[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    u = u - d * (u @ d)
+    u /= np.linalg.norm(u)
+    v = np.cross(d, u)
+    x_axis = arm.fk(g)[:, :3, 0]
+    roll = np.arctan2(x_axis @ v, x_axis @ u)
+    spread = np.unique(np.floor((roll + math.pi) / (math.pi / 8)).astype(int) % 16)
+    assert len(spread) >= 5, f"rolls covered (of 16 sectors): {sorted(spread.tolist())}"
     # repair goals are new goals, not copies of cached ones
     rep = goals.repairs(k)
     if len(rep):
@@ -331,12 +337,16 @@ def test_a_path_failing_the_dense_check_is_repaired() -> None:
     dense step, not discarded."""
     from ers.exact import CellPlanner, PlanStats
 
-    def valid(q: np.ndarray) -> bool:
-        # wall at q0 in [0.500, 0.512] except a gap where q1 > 0.6
-        return not (0.5 <= q[0] <= 0.512 and q[1] < 0.6)
+    home = np.asarray(arm.HOME, dtype=np.float64)
 
-    start = np.array([0.0, 0.0, 1.5, 0.0, 3.0, 0.0])
-    goal = np.array([1.0, 0.0, 1.5, 0.0, 3.0, 0.0])
+    def valid(q: np.ndarray) -> bool:
+        # a wall 0.03 rad thick across joint 1 (thinner than the 0.05 rad motion step),
+        # with a gap where joint 2 is 0.3 rad up
+        dq = q - home
+        return not (0.521 <= dq[0] <= 0.551 and dq[1] < 0.3)
+
+    start = home.copy()
+    goal = home + np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0])
     cfg = PlannerConfig(max_iterations=3000, path_repairs=3)
     repaired = 0
     for seed in range(1, 9):

@@ -24,6 +24,7 @@ from __future__ import annotations
 import hashlib
 import io
 import math
+import zipfile
 from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -277,7 +278,7 @@ def _read(path: Path, key: str, tag: str, config: PlannerConfig) -> CellGoals | 
             goals = np.asarray(data["goals"], dtype=np.float64)
             repair = np.asarray(data["repair"], dtype=np.float64)
             check = np.asarray(data["check"], dtype=np.uint8)
-    except (OSError, ValueError, KeyError, EOFError):
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
         return None
     shapes_ok = goals.shape == (N_DIRECTIONS, config.max_goals, 6) and repair.shape == (
         N_DIRECTIONS,

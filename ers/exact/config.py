@@ -53,8 +53,11 @@ class PlannerConfig:
     motion_step_rad:
         Collision-checking step along a motion while planning (joint-space L2, rad).
     dense_step_rad:
-        Step of the re-validation of every counted path (rad); at most
-        ``motion_step_rad``.
+        Step of the re-validation of every counted path and straight segment (rad); at
+        most ``motion_step_rad``. 0.005 rad: at 0.02 and at 0.01 rad about one
+        counted path in a thousand clipped an obstacle corner by up to a millimetre
+        between its states, as the oracle's 0.005 rad re-check showed.
+
     rolls:
         Rolls about the approach axis of the cached goals, evenly spaced over 2 pi.
     ik_seeds:
@@ -87,7 +90,7 @@ class PlannerConfig:
     max_iterations: int = 300
     range_rad: float = 1.0
     motion_step_rad: float = 0.05
-    dense_step_rad: float = 0.02
+    dense_step_rad: float = 0.005
     rolls: int = 32
     ik_seeds: int = 12
     max_goals: int = 32

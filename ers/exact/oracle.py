@@ -80,6 +80,8 @@ class AuditReport:
     flips: list[tuple[int, int]] = field(default_factory=list)  # cells 0 -> > 0
     fp_paths_checked: int = 0
     false_positives: int = 0
+    fp_pairs: list[tuple[int, int, int]] = field(default_factory=list)
+    outside_bound: int = 0  # counted paths of directions the bound (and label) lacks
     bound_checked: int = 0
     bound_found: int = 0
     seconds: float = 0.0
@@ -256,12 +258,14 @@ def audit(
             world.set_scene(scene)
             world.set_base(float(pts[iy, ix, 0]), float(pts[iy, ix, 1]), scene.base_z)
             for k, path in paths.items():
+                if not int(mask[iy, ix]) >> k & 1:
+                    # reachable without the bound: the bound missed it (not a false positive)
+                    report.outside_bound += 1
+                    continue
                 report.fp_paths_checked += 1
-                in_label = int(mask[iy, ix]) >> k & 1
-                if not in_label or not _path_valid(
-                    world.is_valid_independent, path, c.check_step_rad
-                ):
+                if not _path_valid(world.is_valid_independent, path, c.check_step_rad):
                     report.false_positives += 1
+                    report.fp_pairs.append((iy, ix, k))
     if bound_sample:
         report.bound_checked, report.bound_found = _audit_bound(
             scene, bound, oracle, bound_sample, rng

@@ -102,22 +102,25 @@ class CellPlanner:
         return self.valid(q)
 
     def segment_valid(self, a: FloatArray, b: FloatArray, step: float) -> bool:
+        """The states from a (excluded) to b at ``step``, in bisection order."""
         pts = segment_points(a, b, step)
         return all(self.check(pts[i]) for i in _bisection_order(len(pts)))
+
+    def segment_valid_dense(self, a: FloatArray, b: FloatArray) -> bool:
+        """The dense re-check of one segment: every state at ``dense_step_rad``."""
+        return self.segment_valid(a, b, self.config.dense_step_rad)
 
     def first_invalid_segment(self, path: JointPath) -> tuple[int, FloatArray] | None:
         """(index i of the first segment path[i] -> path[i+1] that fails the dense check,
         the last valid dense state on it) or None when the whole path is valid."""
-        step = self.config.dense_step_rad
         for i, (a, b) in enumerate(zip(path[:-1], path[1:], strict=True)):
-            pts = segment_points(a, b, step)
-            if not all(self.check(pts[j]) for j in _bisection_order(len(pts))):
-                # walk forward from a to the last valid point before the first collision
+            if not self.segment_valid_dense(a, b):
+                # walk forward from a to the last valid state before the first collision
                 last = a
-                for p in pts:
-                    if not self.check(p):
+                for q in segment_points(a, b, self.config.dense_step_rad):
+                    if not self.check(q):
                         break
-                    last = p
+                    last = q
                 return i, last
         return None
 
@@ -144,9 +147,9 @@ class CellPlanner:
             return None
         if self.direct_first if direct is None else direct:
             for g in goals:
-                # the straight segment is checked once, at the dense step, in bisection
-                # order (a blocked one fails after a few checks)
-                if self.segment_valid(start, g, cfg.dense_step_rad):
+                # the straight segment is checked once, densely, in bisection order (a
+                # blocked one fails after a few checks)
+                if self.segment_valid_dense(start, g):
                     self.stats.direct_successes += 1
                     return [start, g]
         iters = cfg.max_iterations if iterations is None else iterations
