@@ -171,13 +171,22 @@ def cell_paths(
 
 
 # --------------------------------------------------------------------------- the bound
+def collision_margin_m() -> float:
+    """The collision world's contact clearance (m), part of the bound's key."""
+    from ers.world import COLLISION_MARGIN_M
+
+    return float(COLLISION_MARGIN_M)
+
+
 def bound_key(target: Target, base_z: float, config: PlannerConfig) -> str:
-    """Key of the empty-scene bound: the goals and the whole planner configuration."""
+    """Key of the empty-scene bound: the goals, the whole planner configuration and the
+    collision world's clearance."""
     return digest(
         {
             "kind": "bound",
             "labeller": LABELLER_VERSION,
             "arm": arm.arm_model_hash(),
+            "collision_margin_m": collision_margin_m(),
             "target": target.model_dump(),
             "base_z": base_z,
             "config": config.to_dict(),
@@ -585,6 +594,7 @@ def merge_partials(
         "budget": config.to_dict(),
         "seed": config.seed,
         "bound": bound_provenance(config),
+        "collision_margin_m": collision_margin_m(),
         "bound_key": bound_key(scene.target, scene.base_z, config),
         "scene_digest": scene.digest(),
         "planning_seconds": round(seconds, 3),
