@@ -10,7 +10,7 @@ import sys
 from collections import Counter
 from pathlib import Path
 
-from ers.dataset import iter_dataset
+from ers.learn.datasets import iter_dataset
 
 
 def main(argv: list[str]) -> int:

@@ -4,7 +4,7 @@
 
 Trains the full model (200 trees) on the committed training set (the training time is the
 first figure), then times one estimate in-process (features, trees, masks and best pose,
-i.e. ``ers.estimation.estimate_document``) for 20 x 20 and 100 x 100 grids with 1, 5 and
+i.e. ``ers.estimate.document.estimate_document``) for 20 x 20 and 100 x 100 grids with 1, 5 and
 9 obstacles: median and p99 over ``--repeats`` calls.
 """
 
@@ -25,10 +25,10 @@ def main() -> int:
     ap.add_argument("--data", default="datasets/train")
     args = ap.parse_args()
 
-    from ers.estimation import estimate_document
-    from ers.generate import random_scene
+    from ers.estimate.document import estimate_document
+    from ers.learn.training import train
     from ers.scene import Grid
-    from ers.training import train
+    from ers.scene.generator import random_scene
 
     t0 = time.perf_counter()
     est, info = train([Path(args.data)], datasets_root=Path(args.data).resolve().parent)

@@ -63,8 +63,8 @@ def main() -> int:
     cache = tempfile.mkdtemp(prefix="ers-bench-cache-")
     os.environ["ERS_CACHE_DIR"] = cache
     from ers.exact import ExactLabeller
-    from ers.generate import random_scene
     from ers.scene import Scene
+    from ers.scene.generator import random_scene
 
     print(f"processes={args.processes}, fresh cache {cache}")
     with ExactLabeller(processes=args.processes) as lab:

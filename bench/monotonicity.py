@@ -23,7 +23,7 @@ def main() -> int:
     ap.add_argument("--processes", type=int, default=os.cpu_count() or 1)
     args = ap.parse_args()
     from ers.exact import ExactLabeller
-    from ers.generate import random_scene
+    from ers.scene.generator import random_scene
 
     violations = cells = 0
     with ExactLabeller(processes=args.processes) as lab:

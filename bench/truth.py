@@ -53,8 +53,8 @@ def main() -> int:
     args = ap.parse_args()
 
     from ers.exact import ExactLabeller
-    from ers.generate import random_scene
     from ers.scene import load_scene
+    from ers.scene.generator import random_scene
 
     named: list[tuple[str, Any]] = [(p, load_scene(Path(p))) for p in args.scenes]
     if not args.scenes and args.random:

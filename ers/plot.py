@@ -48,7 +48,7 @@ def draw_scene(ax: Any, scene: Scene) -> None:
     from matplotlib.patches import Circle, Polygon
 
     if scene.table is not None:
-        from ers.geometry import rect_corners
+        from ers.scene.geometry import rect_corners
 
         t = scene.table
         corners = rect_corners(np.asarray(t.center), np.asarray(t.size), t.yaw)

@@ -89,7 +89,7 @@ def _scene_with_grid(scene: Any, args: argparse.Namespace) -> Any:
 
 
 def cmd_scene_random(args: argparse.Namespace) -> int:
-    from ers.generate import random_scene
+    from ers.scene.generator import random_scene
 
     scene = random_scene(args.obstacles, args.seed)
     _write_json(Path(args.out), scene.to_json_dict())
@@ -150,7 +150,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 def ensure_model(store: Any, datasets: Path) -> str:
     """The active model version; trains one from the committed datasets if there is none."""
-    from ers.training import train_and_publish
+    from ers.learn.training import train_and_publish
 
     current = store.active_version()
     if current is not None:
@@ -173,8 +173,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     """The README's main job: a trained model, and the estimate of the example scene.
 
     With --exact it also labels the example scene exactly and draws both heatmaps."""
-    from ers.estimation import estimate_document
-    from ers.estimator import ErsEstimator
+    from ers.estimate.document import estimate_document
+    from ers.estimate.estimator import ErsEstimator
     from ers.plot import plot_label, render, render_comparison
     from ers.scene import parse_scene
 
@@ -210,7 +210,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 def cmd_dataset_generate(args: argparse.Namespace) -> int:
-    from ers.dataset import generate
+    from ers.learn.datasets import generate
 
     bar: Any = None
     if not args.quiet:
@@ -259,7 +259,7 @@ def _datasets_root(path: str) -> Path:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from ers.training import train_and_publish
+    from ers.learn.training import train_and_publish
 
     store = _store(args)
     result = train_and_publish(
@@ -286,7 +286,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def _load_estimator(args: argparse.Namespace) -> tuple[Any, str]:
-    from ers.estimator import ErsEstimator
+    from ers.estimate.estimator import ErsEstimator
     from model_store import VersionNotFound
 
     store = _store(args)
@@ -298,7 +298,7 @@ def _load_estimator(args: argparse.Namespace) -> tuple[Any, str]:
 
 
 def cmd_estimate(args: argparse.Namespace) -> int:
-    from ers.estimation import estimate_document
+    from ers.estimate.document import estimate_document
     from ers.plot import render
     from ers.scene import load_scene
 
@@ -332,8 +332,8 @@ def cmd_estimate(args: argparse.Namespace) -> int:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    from ers.dataset import load_dataset
-    from ers.evaluation import evaluate, markdown_table, write_report
+    from ers.learn.datasets import load_dataset
+    from ers.learn.evaluation import evaluate, markdown_table, write_report
 
     est, version = _load_estimator(args)
     labels = load_dataset(Path(args.data))
@@ -342,8 +342,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     rows: list[dict[str, Any]] = []
     command = f"ers evaluate --data {args.data} --out {args.out}"
     if args.ablation:
-        from ers.dataset import load_dataset as load
-        from ers.evaluation import ablation
+        from ers.learn.datasets import load_dataset as load
+        from ers.learn.evaluation import ablation
 
         command += f" --ablation {args.ablation}"
         rows = ablation(

@@ -41,7 +41,7 @@ def _say(message: str) -> None:
 def train_first_model(settings: Settings) -> None:
     """Train and activate a first model from ``ERS_DATASETS_DIR`` when the store is empty."""
     from ers.exact import LabelResult
-    from ers.training import train_and_publish
+    from ers.learn.training import train_and_publish
     from model_store import ModelStore
     from model_store.labels import LabelStore
 
@@ -73,9 +73,9 @@ def train_first_model(settings: Settings) -> None:
 
 def _show_example_estimate(settings: Settings) -> None:
     """One estimate of the example scene with the active model, as a start-up self-check."""
-    from ers.estimation import estimate_document
+    from ers.estimate.document import estimate_document
+    from ers.learn.training import load_active
     from ers.scene import EXAMPLE_SCENE, parse_scene
-    from ers.training import load_active
     from model_store import ModelStore, StoreError
 
     try:

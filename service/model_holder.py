@@ -15,8 +15,8 @@ import time
 from dataclasses import dataclass
 
 from ers.errors import ErsError
-from ers.estimator import ErsEstimator, ModelError
-from ers.training import load_active
+from ers.estimate.estimator import ErsEstimator, ModelError
+from ers.learn.training import load_active
 from model_store import IntegrityError, Manifest, ModelStore, validate_version_id
 from service.errors import Conflict, Unavailable
 from service.metrics import ServiceMetrics

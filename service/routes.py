@@ -8,7 +8,7 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, Depends, Header, Request, Response, status
 
-from ers.estimation import estimate_document
+from ers.estimate.document import estimate_document
 from ers.plot import render
 from ers.scene import Scene
 from model_store import Manifest

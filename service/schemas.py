@@ -9,8 +9,8 @@ from typing import Annotated, Any
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 from pydantic_core import PydanticCustomError
 
-from ers.estimation import DEFAULT_TOP_K
-from ers.placement import MAX_TOP_K
+from ers.estimate.document import DEFAULT_TOP_K
+from ers.estimate.placement import MAX_TOP_K
 from ers.scene import MAX_POSITION_M, Scene, Vec2
 
 # --- estimate ---------------------------------------------------------------------------

@@ -1,4 +1,4 @@
-"""Tests of the JACO2 j2n6s300 kinematic model (ers.arm) and its URDF.
+"""Tests of the JACO2 j2n6s300 kinematic model (ers.robot.arm) and its URDF.
 
 Reference numbers are from /work/shared/JACO2_FACTS.md (sections 1 and 4).
 """
@@ -14,7 +14,7 @@ import pybullet as p
 import pytest
 from scipy.spatial.transform import Rotation
 
-from ers import arm
+from ers.robot import arm
 
 # --------------------------------------------------------------------------------------
 # Helpers and fixtures

@@ -7,7 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from ers.dataset import (
+from ers.errors import SceneError
+from ers.learn.datasets import (
     dataset_digest,
     generate,
     iter_dataset,
@@ -15,7 +16,6 @@ from ers.dataset import (
     scene_file,
     scene_spec,
 )
-from ers.errors import SceneError
 from ers.scene import Grid
 
 GRID = Grid(x_min=0.3, x_max=0.7, y_min=-0.2, y_max=0.2, nx=2, ny=2)

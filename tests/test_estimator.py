@@ -8,15 +8,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ers.dataset import load_dataset
-from ers.directions import FULL_MASK
-from ers.estimator import ErsEstimator, FreeMap, ModelError
-from ers.evaluation import evaluate, markdown_table, not_worse, score_scene, write_report
+from ers.estimate.estimator import ErsEstimator, FreeMap, ModelError
+from ers.estimate.placement import neighbourhood_scores, recommend
 from ers.exact import LabelResult
-from ers.hand import hand_clear_mask
-from ers.placement import neighbourhood_scores, recommend
+from ers.learn.datasets import load_dataset
+from ers.learn.evaluation import evaluate, markdown_table, not_worse, score_scene, write_report
+from ers.learn.training import free_map, train_and_publish
+from ers.robot.hand import hand_clear_mask
 from ers.scene import Grid, Obstacle, Scene, Table
-from ers.training import free_map, train_and_publish
+from ers.scene.directions import FULL_MASK
 from model_store import ModelStore
 
 ROOT = Path(__file__).resolve().parents[1]

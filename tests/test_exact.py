@@ -8,7 +8,6 @@ import math
 import numpy as np
 import pytest
 
-from ers import arm
 from ers.errors import PlanningError
 from ers.exact import (
     ExactLabeller,
@@ -22,9 +21,10 @@ from ers.exact import (
     rrt_connect,
     start_configuration,
 )
-from ers.generate import random_scene
+from ers.robot import arm
+from ers.robot.world import get_world
 from ers.scene import Grid, Obstacle, Scene, Table
-from ers.world import get_world
+from ers.scene.generator import random_scene
 
 #: A 4 x 4 grid over the arm's reach on the +x side of the target (cell centres at
 #: x = 0.3 .. 0.75 m, y = -0.225 .. 0.225 m).
@@ -261,7 +261,7 @@ def test_goal_cache_key_holds_only_what_changes_the_goals() -> None:
 
 def test_cached_goals_cover_the_free_roll() -> None:
     """The goals of a cell in reach spread over the roll about the approach axis."""
-    from ers.directions import APPROACH_DIRECTIONS
+    from ers.scene.directions import APPROACH_DIRECTIONS
 
     xy = (float(SMALL_GRID.points()[1, 1, 0]), float(SMALL_GRID.points()[1, 1, 1]))
     goals = cell_goals(Scene().target, 0.0, xy, PlannerConfig())

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from ers.features import (
+from ers.estimate.features import (
     BASE_FEATURES,
     FEATURE_SET_VERSION,
     FF_DISTANCE_FLOOR_M,
@@ -18,12 +18,12 @@ from ers.features import (
     grid_features,
     obstacle_footprints,
 )
-from ers.geometry import (
+from ers.scene import Grid, Obstacle, Scene, Target
+from ers.scene.geometry import (
     closest_point_on_polygon,
     convex_polygons_intersect,
     point_polygon_distance,
 )
-from ers.scene import Grid, Obstacle, Scene, Target
 
 L1, L2, THETA, L3, FF = range(5)
 SQRT2 = math.sqrt(2.0)

@@ -6,7 +6,7 @@ import numpy as np
 from sklearn.ensemble import BaggingRegressor
 from sklearn.tree import DecisionTreeRegressor
 
-from ers.forest import CompactForest
+from ers.estimate.forest import CompactForest
 
 
 def test_per_tree_outputs_match_scikit_learn_exactly() -> None:

@@ -8,15 +8,15 @@ import numpy as np
 import pytest
 
 from ers.errors import SceneError
-from ers.generate import (
+from ers.scene import Grid, Scene, Table, Target, parse_scene
+from ers.scene.generator import (
     OBSTACLE_DIST_MAX_M,
     OBSTACLE_DIST_MIN_M,
     OBSTACLE_SIDE_MAX_M,
     OBSTACLE_SIDE_MIN_M,
     random_scene,
 )
-from ers.geometry import convex_polygons_intersect
-from ers.scene import Grid, Scene, Table, Target, parse_scene
+from ers.scene.geometry import convex_polygons_intersect
 
 
 def check_scene(scene: Scene, n: int) -> None:

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from ers.geometry import (
+from ers.scene.geometry import (
     box_corners,
     box_intersects_vertical_cylinder,
     box_slab_projection,

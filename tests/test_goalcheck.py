@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from ers.directions import FULL_MASK, N_DIRECTIONS
 from ers.exact import grid_goals
-from ers.generate import random_scene
-from ers.goalcheck import GOALS_KEPT, GoalSpheres, link_spheres
+from ers.learn.training import FEATURE_GOALS
+from ers.robot.spheres import GOALS_KEPT, GoalSpheres, link_spheres
+from ers.robot.world import get_world
 from ers.scene import Grid, Scene
-from ers.training import FEATURE_GOALS
-from ers.world import get_world
+from ers.scene.directions import FULL_MASK, N_DIRECTIONS
+from ers.scene.generator import random_scene
 
 GRID = Grid(x_min=-0.9, x_max=0.9, y_min=-0.9, y_max=0.9, nx=6, ny=6)
 
@@ -48,7 +48,7 @@ def test_agrees_with_pybullet_on_goal_validity() -> None:
                     g = g[~np.isnan(g[:, 0])]
                     if not len(g):
                         continue
-                    # the hand is ers.hand's job: compare on the arm links only by
+                    # the hand is ers.robot.hand's job: compare on the arm links only by
                     # counting a goal valid in PyBullet as "clear" for spheres too
                     exact = any(world.is_valid(q) for q in g)
                     total += 1

@@ -7,8 +7,8 @@ import pytest
 
 from ers.exact import ExactLabeller, PlannerConfig, merge_partials
 from ers.exact.oracle import OracleConfig, audit
-from ers.generate import random_scene
 from ers.scene import Grid
+from ers.scene.generator import random_scene
 
 #: 3 x 3 cells at 0.35-0.65 m from the target, where clutter matters.
 GRID = Grid(x_min=0.3, x_max=0.7, y_min=-0.2, y_max=0.2, nx=3, ny=3)

@@ -26,7 +26,7 @@ from typing import Any, Literal
 
 # Imported here, in the worker process, so that each work-horse RQ forks per job starts
 # labelling at once instead of importing them again (~0.2 s a chunk). Importing creates
-# no simulator client (that happens lazily in ers.world.get_world, after the fork).
+# no simulator client (that happens lazily in ers.robot.world.get_world, after the fork).
 import ompl.base  # noqa: F401
 import ompl.geometric  # noqa: F401
 import pybullet  # noqa: F401
@@ -38,8 +38,8 @@ from rq.serializers import JSONSerializer
 
 from ers.errors import ErsError
 from ers.exact import ExactLabeller, PartialLabel, PlannerConfig, merge_partials
+from ers.learn.training import train_and_publish
 from ers.scene import parse_scene
-from ers.training import train_and_publish
 from model_store import ModelStore
 from model_store.labels import LabelStore
 from worker.retrain import dataset_dirs, stored_labels

@@ -1,6 +1,6 @@
 """Retraining inputs: the committed datasets plus the labels store posted to the service.
 
-The training itself is ``ers.training.train_and_publish`` (train, evaluate on the held-out
+The training itself is ``ers.learn.training.train_and_publish`` (train, evaluate on the held-out
 set, publish, activate only when not worse).
 """
 

@@ -33,11 +33,11 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from ers import arm
-from ers.directions import APPROACH_DIRECTIONS, N_DIRECTIONS
 from ers.exact.config import LABELLER_VERSION, PlannerConfig, cache_dir, digest
 from ers.fileio import atomic_write_bytes
+from ers.robot import arm
 from ers.scene import Grid, Scene, Target
+from ers.scene.directions import APPROACH_DIRECTIONS, N_DIRECTIONS
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -204,7 +204,7 @@ def compute_cell_goals(
 ) -> CellGoals:
     """Both goal tiers of the cell at ``xy`` (m), checked valid in the empty world
     (support plane, target, self-collision)."""
-    from ers.world import get_world
+    from ers.robot.world import get_world
 
     x, y = xy
     base = np.array([x, y, base_z])

@@ -26,15 +26,15 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from ers import arm
-from ers.directions import APPROACH_DIRECTIONS, FULL_MASK, N_DIRECTIONS
 from ers.errors import PlanningError, SceneError
 from ers.exact.capability import cell_goals, cell_tag, start_configuration
 from ers.exact.config import LABELLER_VERSION, PlannerConfig, cache_dir, digest
 from ers.exact.planning import CellPlanner, JointPath, PlanStats, problem_seed
 from ers.fileio import atomic_write_bytes
-from ers.masks import base_infeasible, table_masked
+from ers.robot import arm
 from ers.scene import Grid, Scene, Target
+from ers.scene.directions import APPROACH_DIRECTIONS, FULL_MASK, N_DIRECTIONS
+from ers.scene.masks import base_infeasible, table_masked
 
 IntArray = npt.NDArray[np.int64]
 Cell = tuple[int, int]  # (row iy, column ix)
@@ -123,7 +123,7 @@ def label_cells(
 ) -> CellLabels:
     """Label cells of ``scene.grid`` in this process. ``bound`` maps a cell to the
     directions that may be tried there (the empty scene's mask), or None to try all 17."""
-    from ers.world import get_world
+    from ers.robot.world import get_world
 
     world = get_world()
     world.set_scene(scene)
@@ -158,7 +158,7 @@ def cell_paths(
     Each path is a list of joint configurations (rad) from the start configuration to a
     goal; the arm base is at the cell, yaw 0. Infeasible and table cells give {}.
     """
-    from ers.world import get_world
+    from ers.robot.world import get_world
 
     config = config or PlannerConfig()
     pt = scene.grid.points()[iy, ix][None, :]
@@ -173,7 +173,7 @@ def cell_paths(
 # --------------------------------------------------------------------------- the bound
 def collision_margin_m() -> float:
     """The collision world's contact clearance (m), part of the bound's key."""
-    from ers.world import COLLISION_MARGIN_M
+    from ers.robot.world import COLLISION_MARGIN_M
 
     return float(COLLISION_MARGIN_M)
 
@@ -300,7 +300,7 @@ class LabelResult:
     provenance: dict[str, Any]
 
     def to_json(self) -> dict[str, Any]:
-        from ers.directions import direction_label
+        from ers.scene.directions import direction_label
 
         return {
             "scene": self.scene.to_json_dict(),

@@ -28,7 +28,6 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from ers.directions import N_DIRECTIONS
 from ers.exact.capability import (
     grasp_positions,
     seed_set,
@@ -39,8 +38,9 @@ from ers.exact.capability import (
 from ers.exact.config import PlannerConfig
 from ers.exact.labeller import ExactLabeller, LabelResult, cell_paths, empty_scene
 from ers.exact.planning import CellPlanner, PlanStats, problem_seed, rrt_connect, segment_points
-from ers.masks import base_infeasible, table_masked
 from ers.scene import Scene
+from ers.scene.directions import N_DIRECTIONS
+from ers.scene.masks import base_infeasible, table_masked
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -180,7 +180,7 @@ def audit(
     bound_sample: int = 0,
 ) -> AuditReport:
     """Run the oracle on ``label`` (the labeller's label of ``scene``)."""
-    from ers.world import get_world
+    from ers.robot.world import get_world
 
     t0 = time.perf_counter()
     oracle = Oracle(labeller.config, config)
@@ -278,7 +278,7 @@ def _audit_bound(
     scene: Scene, bound: npt.NDArray[np.int64], oracle: Oracle, n: int, rng: np.random.Generator
 ) -> tuple[int, int]:
     """Sampled pairs the empty scene calls unreachable, searched in the empty scene."""
-    from ers.world import get_world
+    from ers.robot.world import get_world
 
     empty = empty_scene(scene)
     grid = scene.grid

@@ -77,7 +77,7 @@ def _place_version(store: ModelStore, data: bytes, *, digest_of: bytes) -> None:
 def test_bad_artifact_is_refused_and_the_active_model_keeps_serving(
     data_dir: Path, datasets_dir: Path, tmp_path: Path, caplog, kind: str, manifest: str
 ):
-    import ers.estimator
+    import ers.estimate.estimator
 
     store = ModelStore(data_dir / "models")
     active = store.active_version()
@@ -89,7 +89,7 @@ def test_bad_artifact_is_refused_and_the_active_model_keeps_serving(
     _place_version(store, bad, digest_of=bad if manifest == "matching" else good)
 
     parsed: list[int] = []
-    real = ers.estimator.ErsEstimator.from_verified_bytes.__func__  # type: ignore[attr-defined]
+    real = ers.estimate.estimator.ErsEstimator.from_verified_bytes.__func__  # type: ignore[attr-defined]
 
     def spy(cls: Any, data: bytes) -> Any:
         parsed.append(len(data))
@@ -101,7 +101,7 @@ def test_bad_artifact_is_refused_and_the_active_model_keeps_serving(
     assert api.post("/v1/estimate", json=ESTIMATE_SCENE).json()["model_version"] == active
     with caplog.at_level("ERROR"):
         mp = pytest.MonkeyPatch()
-        mp.setattr(ers.estimator.ErsEstimator, "from_verified_bytes", classmethod(spy))
+        mp.setattr(ers.estimate.estimator.ErsEstimator, "from_verified_bytes", classmethod(spy))
         try:
             r = api.post(f"/v1/admin/models/{NEW_VERSION}/activate", headers=admin())
             assert r.status_code == 409, r.text

@@ -73,7 +73,7 @@ def datasets_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
         (root / "empty").mkdir()
         shutil.copy(empty, root / "empty" / "scene-0000.json")
     else:
-        from ers.training import write_empty_label
+        from ers.learn.training import write_empty_label
 
         write_empty_label(root, processes=1)
     return root
@@ -82,7 +82,7 @@ def datasets_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="session")
 def model_template(tmp_path_factory: pytest.TempPathFactory, datasets_dir: Path) -> Path:
     """A data dir whose model store holds one active 10-tree model."""
-    from ers.training import train_and_publish
+    from ers.learn.training import train_and_publish
     from model_store import ModelStore
 
     data = tmp_path_factory.mktemp("data-with-model")

@@ -25,8 +25,8 @@ from typing import Any
 from ers.errors import SceneError
 from ers.exact import LABELLER_VERSION, ExactLabeller, LabelResult, PlannerConfig
 from ers.fileio import atomic_write_json
-from ers.generate import random_scene
 from ers.scene import Grid
+from ers.scene.generator import random_scene
 
 #: Obstacle counts of the paper's scenes (DESIGN section 2).
 MIN_OBSTACLES = 1

@@ -21,7 +21,7 @@ import numpy as np
 import numpy.typing as npt
 import pybullet as p
 
-from ers import arm
+from ers.robot import arm
 from ers.scene import Scene
 
 FloatArray = npt.NDArray[np.float64]

@@ -1,6 +1,6 @@
 """Kinematic model of the Kinova JACO2 j2n6s300 arm.
 
-Everything here follows the URDF shipped in ``ers/data/j2n6s300.urdf`` (written from
+Everything here follows the URDF shipped in ``ers/robot/data/j2n6s300.urdf`` (written from
 ``JACO2_FACTS.md``).  Units: metres for lengths, radians for angles.  All poses are
 expressed in the frame of ``j2n6s300_link_base`` (the arm's mounting plane, z up along the
 joint-1 axis) unless stated otherwise.
@@ -27,6 +27,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
+    "origin_transform",
+    "urdf_root",
     "ADJACENT_PAIRS",
     "ALWAYS_DISABLED_PAIRS",
     "ARM_LINK_NAMES",
@@ -116,9 +118,9 @@ def urdf_path() -> pathlib.Path:
     Returns
     -------
     pathlib.Path
-        Path to ``ers/data/j2n6s300.urdf``.
+        Path to ``ers/robot/data/j2n6s300.urdf``.
     """
-    resource = importlib.resources.files("ers").joinpath(URDF_RESOURCE)
+    resource = importlib.resources.files("ers.robot").joinpath(URDF_RESOURCE)
     return pathlib.Path(str(resource))
 
 
@@ -128,9 +130,25 @@ def arm_model_hash() -> str:
     return hashlib.sha256(urdf_path().read_bytes()).hexdigest()
 
 
+@functools.lru_cache(maxsize=1)
+def urdf_root() -> ET.Element:
+    """The parsed URDF (parsed once per process; the hand and sphere models read it)."""
+    return ET.fromstring(urdf_path().read_bytes())
+
+
+def origin_transform(el: ET.Element | None) -> FloatArray:
+    """The homogeneous transform (4, 4) of a URDF ``<origin xyz=... rpy=...>`` element
+    (identity when absent)."""
+    if el is None:
+        return np.eye(4)
+    xyz = [float(v) for v in el.get("xyz", "0 0 0").split()]
+    r, p, y = (float(v) for v in el.get("rpy", "0 0 0").split())
+    return _origin((xyz[0], xyz[1], xyz[2]), (r, p, y))
+
+
 def _urdf_joints() -> list[tuple[str, str, str]]:
     """Return ``(joint name, parent link, child link)`` for every joint of the URDF."""
-    root = ET.fromstring(urdf_path().read_bytes())
+    root = urdf_root()
     out: list[tuple[str, str, str]] = []
     for joint in root.iter("joint"):
         parent = joint.find("parent")

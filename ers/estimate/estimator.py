@@ -1,6 +1,6 @@
 """Learned ERS estimator (DESIGN section 4): bagging of 200 CART regression trees.
 
-Inputs per cell are the paper's plan-view features (:mod:`ers.features`) plus, where the
+Inputs per cell are the paper's plan-view features (:mod:`ers.estimate.features`) plus, where the
 ablation shows it helps, ``free_ers``: the ERS of the same base position with no obstacle
 (the empty-scene label, what inverse-reachability tools give), bilinearly interpolated
 from the default grid and stored inside the model, so that estimating needs neither
@@ -8,10 +8,10 @@ PyBullet nor the labeller.
 
 Models are stored without pickle (numeric arrays and a JSON header in an ``.npz``), so
 loading a model file can never run code. Prediction evaluates every tree in a compact
-compiled form (:mod:`ers.forest`, outputs identical to scikit-learn's); the mean is the
+compiled form (:mod:`ers.estimate.forest`, outputs identical to scikit-learn's); the mean is the
 estimate and the spread across trees its uncertainty. Output is clipped to [0, 1], values
 under ``zero_below`` become 0, then infeasible base cells and the table footprint are set
-to 0 (:mod:`ers.masks`).
+to 0 (:mod:`ers.scene.masks`).
 """
 
 from __future__ import annotations
@@ -28,15 +28,15 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from ers.directions import N_DIRECTIONS
 from ers.errors import ErsError
+from ers.estimate.features import BASE_FEATURES, FEATURE_SET_VERSION, compute_features
+from ers.estimate.forest import CompactForest
 from ers.exact import LabelResult
-from ers.features import BASE_FEATURES, FEATURE_SET_VERSION, compute_features
-from ers.forest import CompactForest
-from ers.goalcheck import GoalSpheres
-from ers.hand import hand_clear_mask
-from ers.masks import zero_cells
+from ers.robot.hand import hand_clear_mask
+from ers.robot.spheres import GoalSpheres
 from ers.scene import Grid, Scene, Target
+from ers.scene.directions import N_DIRECTIONS
+from ers.scene.masks import zero_cells
 
 FloatArray = npt.NDArray[np.float64]
 

@@ -11,22 +11,22 @@ from collections.abc import Sequence
 import numpy as np
 import numpy.typing as npt
 
-from ers import arm
-from ers.geometry import (
+from ers.scene import Scene
+from ers.scene.geometry import (
     GEOMETRY_EPS,
     box_corners,
     box_slab_projection,
     convex_hull,
     point_polygon_distance,
 )
-from ers.scene import Scene
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
 
-#: The arm's base cylinder used for the feasibility test (m), from the facts sheet.
-BASE_RADIUS_M = arm.BASE_CYLINDER_RADIUS_M
-BASE_HEIGHT_M = arm.BASE_CYLINDER_HEIGHT_M
+#: The arm's base cylinder used for the feasibility test (m): DESIGN section 2 (radius) and
+#: the facts sheet (height). tests/test_layers.py checks they equal ``ers.robot.arm``'s.
+BASE_RADIUS_M = 0.05
+BASE_HEIGHT_M = 0.157
 
 
 def base_blocking_polygon(
@@ -36,7 +36,7 @@ def base_blocking_polygon(
 
     A vertical cylinder with its axis at p, spanning z0..z1, overlaps the box exactly when
     p is closer than the radius to this polygon (as
-    :func:`ers.geometry.box_intersects_vertical_cylinder` tests one point at a time).
+    :func:`ers.scene.geometry.box_intersects_vertical_cylinder` tests one point at a time).
     """
     c = np.asarray(center, dtype=np.float64)
     rot = np.asarray(rotation, dtype=np.float64)

@@ -6,7 +6,7 @@ collision-free among the obstacles decides most of the exact CDGT (the labeller'
 filter; the straight segment or RRT-Connect rarely fails after it). This module
 approximates that test without PyBullet: the arm links 2 to 5 at each goal are covered by
 spheres along their URDF collision cylinders, and a sphere hits an obstacle when it comes
-closer than its radius to the obstacle's box. The hand is :mod:`ers.hand`'s job.
+closer than its radius to the obstacle's box. The hand is :mod:`ers.robot.hand`'s job.
 
 The sphere centres of the first ``GOALS_KEPT`` goals of every (cell, direction) are
 computed once by forward kinematics and stored with the model (``GoalSpheres``), so that a
@@ -16,7 +16,6 @@ scene costs only the sphere-box tests.
 from __future__ import annotations
 
 import math
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
@@ -25,16 +24,15 @@ import numba
 import numpy as np
 import numpy.typing as npt
 
-from ers import arm
-from ers.directions import N_DIRECTIONS
-from ers.hand import _origin
+from ers.robot import arm
 from ers.scene import Grid, Scene
+from ers.scene.directions import N_DIRECTIONS
 
 FloatArray = npt.NDArray[np.float64]
 
 #: Goals per (cell, direction) checked (the nearest to the start first).
 GOALS_KEPT = 3
-#: Links covered by spheres (link_1 stands on the base; the hand is ers.hand's).
+#: Links covered by spheres (link_1 stands on the base; the hand is ers.robot.hand's).
 SPHERE_LINKS = ("j2n6s300_link_2", "j2n6s300_link_3", "j2n6s300_link_4", "j2n6s300_link_5")
 #: Largest gap between sphere centres along a cylinder (m).
 SPHERE_SPACING_M = 0.06
@@ -46,7 +44,7 @@ def link_spheres() -> tuple[npt.NDArray[np.int64], FloatArray, FloatArray]:
 
     Spheres of radius sqrt(r^2 + (s/2)^2), spaced at most s apart along each collision
     cylinder of radius r, cover the cylinder."""
-    root = ET.fromstring(arm.urdf_path().read_bytes())
+    root = arm.urdf_root()
     frame_of = {f"j2n6s300_link_{i}": i - 1 for i in range(1, 7)}
     idx, centres, radii = [], [], []
     for link in root.iter("link"):
@@ -58,7 +56,7 @@ def link_spheres() -> tuple[npt.NDArray[np.int64], FloatArray, FloatArray]:
             if cyl is None:
                 continue
             r, length = float(str(cyl.get("radius"))), float(str(cyl.get("length")))
-            t = _origin(col.find("origin"))
+            t = arm.origin_transform(col.find("origin"))
             n = max(2, math.ceil(length / SPHERE_SPACING_M) + 1)
             step = length / (n - 1)
             for s in np.linspace(-length / 2, length / 2, n):

@@ -13,8 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from ers.estimator import ErsEstimator
-from ers.placement import recommend
+from ers.estimate.estimator import ErsEstimator
+from ers.estimate.placement import recommend
 from ers.scene import Grid, Scene
 
 DEFAULT_TOP_K = 5

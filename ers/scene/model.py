@@ -33,7 +33,7 @@ from pydantic import (
 from pydantic_core import InitErrorDetails, PydanticCustomError
 
 from ers.errors import SceneError
-from ers.geometry import (
+from ers.scene.geometry import (
     FloatArray,
     box_corners,
     box_intersects_vertical_cylinder,

@@ -18,12 +18,17 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any, Literal
 
-from ers.dataset import dataset_digest, load_dataset
 from ers.errors import ErsError
-from ers.estimator import DEFAULT_FEATURES, ESTIMATOR_FEATURE_VERSION, ErsEstimator, FreeMap
-from ers.evaluation import evaluate, not_worse
+from ers.estimate.estimator import (
+    DEFAULT_FEATURES,
+    ESTIMATOR_FEATURE_VERSION,
+    ErsEstimator,
+    FreeMap,
+)
 from ers.exact import LABELLER_VERSION, ExactLabeller, LabelResult, PlannerConfig
 from ers.fileio import atomic_write_json
+from ers.learn.datasets import dataset_digest, load_dataset
+from ers.learn.evaluation import evaluate, not_worse
 from ers.scene import Grid, Scene, Target
 
 #: Where the committed empty-scene label lives, relative to a dataset root.
@@ -83,7 +88,7 @@ def free_map(
     """The empty-scene map with the goal spheres of the capability cache (computed with
     the exact labeller's IK and PyBullet when not cached)."""
     from ers.exact import grid_goals
-    from ers.goalcheck import GoalSpheres
+    from ers.robot.spheres import GoalSpheres
 
     target = target or Target()
     label = empty_label(datasets_root, target=target, base_z=base_z)

@@ -15,14 +15,14 @@ import math
 import numpy as np
 
 from ers.errors import SceneError
-from ers.geometry import (
+from ers.scene import MAX_OBSTACLES, Grid, Obstacle, Scene, Table, Target
+from ers.scene.geometry import (
     FloatArray,
     box_intersects_vertical_cylinder,
     convex_polygons_intersect,
     rect_corners,
     rotation_z,
 )
-from ers.scene import MAX_OBSTACLES, Grid, Obstacle, Scene, Table, Target
 
 OBSTACLE_SIDE_MIN_M = 0.10  # m, smallest obstacle side
 OBSTACLE_SIDE_MAX_M = 0.35  # m, largest obstacle side

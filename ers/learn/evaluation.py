@@ -21,10 +21,10 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from ers.estimator import ErsEstimator, FreeMap
+from ers.estimate.estimator import ErsEstimator, FreeMap
+from ers.estimate.placement import recommend
 from ers.exact import LabelResult
-from ers.masks import zero_cells
-from ers.placement import recommend
+from ers.scene.masks import zero_cells
 
 FloatArray = npt.NDArray[np.float64]
 

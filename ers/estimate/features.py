@@ -41,7 +41,7 @@ Fixed values (documented conventions):
 
 Method notes. L1 and theta use the exact point-rectangle distance in each rectangle's frame
 for yaw-only obstacles (the usual case) and an exact vectorised point-convex-polygon
-distance (same semantics as ``ers.geometry.point_polygon_distance``) for the others. L3 is
+distance (same semantics as ``ers.scene.geometry.point_polygon_distance``) for the others. L3 is
 computed exactly with the separating-axis theorem: the corridor rectangle of half-width
 ``h`` and a footprint are disjoint iff one of the axes {segment direction, segment normal,
 footprint edge normals} separates them, and on each axis separation holds for ``h`` below
@@ -61,8 +61,8 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ers.geometry import GEOMETRY_EPS, FloatArray, point_polygon_distance
 from ers.scene import Obstacle, Scene
+from ers.scene.geometry import GEOMETRY_EPS, FloatArray, point_polygon_distance
 
 #: Version of the feature definitions below; bump on any change of computed values.
 FEATURE_SET_VERSION = "1"

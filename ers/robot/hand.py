@@ -13,52 +13,32 @@ axis theorem (15 axes), all pairs at once.
 from __future__ import annotations
 
 import math
-import xml.etree.ElementTree as ET
 from functools import lru_cache
 
 import numpy as np
 import numpy.typing as npt
 
-from ers import arm
-from ers.directions import APPROACH_DIRECTIONS, N_DIRECTIONS
+from ers.robot import arm
 from ers.scene import Scene
+from ers.scene.directions import APPROACH_DIRECTIONS, N_DIRECTIONS
 
 FloatArray = npt.NDArray[np.float64]
 _SAT_EPS = 1e-9
 
 
-def _origin(el: ET.Element | None) -> FloatArray:
-    t = np.eye(4)
-    if el is None:
-        return t
-    xyz = [float(v) for v in el.get("xyz", "0 0 0").split()]
-    r, p, y = (float(v) for v in el.get("rpy", "0 0 0").split())
-    cr, sr, cp, sp, cy, sy = (
-        math.cos(r),
-        math.sin(r),
-        math.cos(p),
-        math.sin(p),
-        math.cos(y),
-        math.sin(y),
-    )
-    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
-    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
-    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
-    t[:3, :3] = rz @ ry @ rx
-    t[:3, 3] = xyz
-    return t
-
-
 @lru_cache(maxsize=1)
 def hand_boxes_in_ee() -> tuple[FloatArray, FloatArray]:
     """Poses (B, 4, 4) in the end-effector frame and half extents (B, 3) of the hand boxes."""
-    root = ET.fromstring(arm.urdf_path().read_bytes())
+    root = arm.urdf_root()
     parent_of: dict[str, tuple[str, FloatArray]] = {}
     for j in root.iter("joint"):
         parent = j.find("parent")
         child = j.find("child")
         if parent is not None and child is not None:
-            parent_of[str(child.get("link"))] = (str(parent.get("link")), _origin(j.find("origin")))
+            parent_of[str(child.get("link"))] = (
+                str(parent.get("link")),
+                arm.origin_transform(j.find("origin")),
+            )
 
     def in_link6(link: str) -> FloatArray:
         t = np.eye(4)
@@ -80,7 +60,7 @@ def hand_boxes_in_ee() -> tuple[FloatArray, FloatArray]:
             if box is None:
                 continue
             size = np.array([float(v) for v in str(box.get("size")).split()])
-            poses.append(link6_in_ee @ in_link6(name) @ _origin(col.find("origin")))
+            poses.append(link6_in_ee @ in_link6(name) @ arm.origin_transform(col.find("origin")))
             halves.append(size / 2)
     return np.asarray(poses), np.asarray(halves)
 

@@ -1,0 +1,103 @@
+"""The house's rooms: lower layers never import higher ones (DESIGN section 6)."""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+ERS = REPO / "ers"
+
+#: What each subpackage of ers may import of ours (besides itself and the shared
+#: ``ers.errors`` / ``ers.fileio``).
+ALLOWED: dict[str, set[str]] = {
+    "scene": set(),
+    "robot": {"scene"},
+    "exact": {"scene", "robot"},
+    "estimate": {"scene", "robot", "exact"},
+    "learn": {"scene", "robot", "exact", "estimate", "plot"},
+    "plot": {"scene"},
+}
+OURS_OUTSIDE_ERS = {"service", "worker", "model_store", "ers_cli", "bench"}
+
+
+def _imports(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text())
+    names: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names.add(node.module)
+            if node.module == "ers":
+                names.update(f"ers.{a.name}" for a in node.names)
+        elif isinstance(node, ast.Import):
+            names.update(a.name for a in node.names)
+    return names
+
+
+def _room(module: str) -> str | None:
+    parts = module.split(".")
+    if parts[0] != "ers" or len(parts) < 2:
+        return None
+    return parts[1]
+
+
+@pytest.mark.parametrize("room", sorted(ALLOWED))
+def test_a_layer_imports_only_the_layers_below_it(room: str) -> None:
+    files = (
+        [ERS / f"{room}.py"]
+        if (ERS / f"{room}.py").exists()
+        else sorted((ERS / room).rglob("*.py"))
+    )
+    assert files
+    bad = []
+    for f in files:
+        for mod in _imports(f):
+            top = mod.split(".")[0]
+            if top in OURS_OUTSIDE_ERS:
+                bad.append(f"{f.relative_to(REPO)} imports {mod}")
+            other = _room(mod)
+            if other and other not in {room, "errors", "fileio"} and other not in ALLOWED[room]:
+                bad.append(f"{f.relative_to(REPO)} imports {mod}")
+    assert not bad, "\n".join(bad)
+
+
+def test_no_module_imports_another_modules_private_names() -> None:
+    bad = []
+    for f in sorted(REPO.glob("*/**/*.py")):
+        if ".venv" in f.parts or "tests" in f.parts:
+            continue
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("ers"):
+                bad += [
+                    f"{f.relative_to(REPO)}: {a.name}" for a in node.names if a.name.startswith("_")
+                ]
+    assert not bad, "\n".join(bad)
+
+
+def test_estimating_loads_neither_pybullet_nor_ompl() -> None:
+    """Importing the estimate layer (what serving needs) loads neither PyBullet nor OMPL."""
+    code = (
+        "import sys, ers.estimate.estimator, ers.estimate.document, ers.robot.spheres; "
+        "print(sorted(m for m in ('pybullet', 'ompl') if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+
+
+def test_every_subpackage_says_what_it_is_for() -> None:
+    for init in sorted(ERS.glob("*/__init__.py")):
+        doc = ast.get_docstring(ast.parse(init.read_text()))
+        assert doc and len(doc.split()) >= 15, f"{init.relative_to(REPO)} needs a docstring"
+        assert "import" in doc.lower(), f"{init.relative_to(REPO)}: say what it may import"
+
+
+def test_masks_base_cylinder_matches_the_arm() -> None:
+    from ers.robot import arm
+    from ers.scene import masks
+
+    assert masks.BASE_RADIUS_M == arm.BASE_CYLINDER_RADIUS_M
+    assert masks.BASE_HEIGHT_M == arm.BASE_CYLINDER_HEIGHT_M
