@@ -217,11 +217,12 @@ def test_labeller_rejects_bad_rows_and_processes(labeller: ExactLabeller) -> Non
 
 @pytest.mark.slow
 def test_adding_an_obstacle_never_raises_a_cell_beyond_the_reported_rate() -> None:
-    """Monotonicity (DESIGN eq. 1) over 20 random scene pairs on a 10 x 10 grid."""
+    """Monotonicity (DESIGN eq. 1) over 12 random scene pairs on a 10 x 10 grid (the bench
+    runs 20 on the default grid)."""
     grid = Grid(x_min=-0.9, x_max=0.9, y_min=-0.9, y_max=0.9, nx=10, ny=10)
     violations = cells = 0
     with ExactLabeller(processes=2) as lab:
-        for seed in range(20):
+        for seed in range(12):
             n = 1 + seed % 8
             with_extra = random_scene(n + 1, 1000 + seed).with_grid(grid)
             without = with_extra.with_obstacles(with_extra.obstacles[:-1])
