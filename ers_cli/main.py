@@ -331,6 +331,19 @@ def cmd_estimate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sizes(text: str) -> list[int]:
+    """Training-set sizes like "25,50,100" (each 1..100000)."""
+    try:
+        sizes = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise ErsError(
+            f"--learning-curve: {text!r} is not a comma-separated list of counts"
+        ) from None
+    if not sizes or any(not 1 <= v <= 100_000 for v in sizes):
+        raise ErsError(f"--learning-curve: sizes must be 1..100000, got {text!r}")
+    return sizes
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from ers.learn.datasets import load_dataset
     from ers.learn.evaluation import evaluate, markdown_table, write_report
@@ -353,9 +366,30 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             progress=lambda msg: print(f"... ablation: {msg}", file=sys.stderr),
         )
         metrics["ablation"] = rows
+    curve: list[dict[str, Any]] = []
+    if args.learning_curve:
+        from ers.learn.datasets import load_dataset as load
+        from ers.learn.evaluation import learning_curve
+
+        sizes = _sizes(args.learning_curve)
+        command += f" --learning-curve {args.learning_curve} --curve-train {args.curve_train}"
+        curve = learning_curve(
+            load(Path(args.curve_train)),
+            labels,
+            est.free_map_,
+            sizes,
+            progress=lambda msg: print(f"... learning curve: {msg}", file=sys.stderr),
+        )
+        metrics["learning_curve"] = curve
     header = f"Model `{version}` on `{args.data}` ({len(labels)} scenes). Reproduce: `{command}`."
     written = write_report(
-        metrics, Path(args.out), estimator=est, labels=labels, header=header, ablation_rows=rows
+        metrics,
+        Path(args.out),
+        estimator=est,
+        labels=labels,
+        header=header,
+        ablation_rows=rows,
+        curve_rows=curve,
     )
     print(markdown_table(metrics))
     print("wrote " + ", ".join(str(p) for p in written))
@@ -510,6 +544,14 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="TRAIN_DIR",
         help="also train one model per feature set on TRAIN_DIR and compare them",
     )
+    evaluate.add_argument(
+        "--learning-curve",
+        default=None,
+        metavar="N,N,...",
+        help="also train the default model on the first N scenes of --curve-train, e.g. "
+        "25,50,100,200,300, and add ARE against N to the report (table and picture)",
+    )
+    evaluate.add_argument("--curve-train", default="datasets/train", metavar="TRAIN_DIR")
     evaluate.add_argument("--model", default=None, help="model version (default: active)")
     evaluate.add_argument("--store", default=None, help=store_help)
     evaluate.set_defaults(func=cmd_evaluate)

@@ -173,6 +173,18 @@ def test_train_estimate_evaluate_and_models(
     report = tmp_path / "report"
     assert main(["evaluate", "--data", str(root / "eval"), "--out", str(report), *common]) == 0
     assert (report / "report.md").read_text().count("| mean |") == 1
+    # the learning curve: one row per training-set size, a table and a picture
+    curve = ["--learning-curve", "1,2", "--curve-train", str(root / "train")]
+    evaluate = ["evaluate", "--data", str(root / "eval"), "--out", str(report), *common]
+    assert main([*evaluate, *curve]) == 0
+    metrics = json.loads((report / "metrics.json").read_text())
+    assert [r["train_scenes"] for r in metrics["learning_curve"]] == [1, 2]
+    assert all(r["mean_are"] >= 0 for r in metrics["learning_curve"])
+    assert "## Learning curve" in (report / "report.md").read_text()
+    assert (report / "learning-curve.png").read_bytes()[:8] == PNG_MAGIC
+    capsys.readouterr()
+    assert main([*evaluate, "--learning-curve", "0,x"]) == 2
+    assert "--learning-curve" in capsys.readouterr().err
 
 
 def test_estimate_without_a_model_says_what_to_do(

@@ -176,6 +176,7 @@ def write_report(
     header: str = "",
     n_pictures: int = 3,
     ablation_rows: Sequence[dict[str, Any]] = (),
+    curve_rows: Sequence[dict[str, Any]] = (),
 ) -> list[Path]:
     """report.md, metrics.json and pictures (exact vs estimate; error types)."""
     out_dir = Path(out_dir)
@@ -189,6 +190,15 @@ def write_report(
             "training set and evaluated on the same scenes as above.\n\n"
             + ablation_table(ablation_rows)
         )
+    if curve_rows:
+        text += (
+            "\n## Learning curve\n\nEach row: the default model (200 trees, same seed) "
+            "trained on the first n training scenes, evaluated on the scenes above "
+            "(`learning-curve.png`).\n\n" + learning_curve_table(curve_rows)
+        )
+        curve = out_dir / "learning-curve.png"
+        curve.write_bytes(learning_curve_png(curve_rows))
+        written.append(curve)
     md.write_text(text)
     written.append(md)
     js = out_dir / "metrics.json"
@@ -270,3 +280,72 @@ def ablation_table(rows: Sequence[dict[str, Any]]) -> str:
             f"{r['type3_rate']:.4f} | {r['pose_success']:.3f} |"
         )
     return "\n".join(lines) + "\n"
+
+
+def learning_curve(
+    train_labels: Sequence[LabelResult],
+    eval_labels: Sequence[LabelResult],
+    free: FreeMap,
+    sizes: Sequence[int],
+    *,
+    seed: int = 0,
+    progress: Callable[[str], None] | None = None,
+) -> list[dict[str, Any]]:
+    """ARE on ``eval_labels`` of a default model trained on the first n training scenes,
+    for each n of ``sizes`` (capped at the training set; scenes keep the dataset's order,
+    which spreads obstacle counts evenly)."""
+    rows = []
+    for n in sorted({min(int(v), len(train_labels)) for v in sizes if int(v) > 0}):
+        if progress:
+            progress(f"{n} training scenes")
+        est = ErsEstimator(random_state=seed).fit(train_labels[:n], free)
+        m = evaluate(est, eval_labels)
+        rows.append(
+            {
+                "train_scenes": n,
+                "mean_are": m["mean_are"],
+                "worst_obstacle_count_are": max(m["are_by_obstacles"].values()),
+                "type3_rate": m["type3_rate"],
+                "pose_success": m["pose_success"],
+            }
+        )
+    return rows
+
+
+def learning_curve_table(rows: Sequence[dict[str, Any]]) -> str:
+    lines = [
+        "| training scenes | mean ARE | worst obstacle-count ARE | Type 3 / P | pose success |",
+        "|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['train_scenes']} | {r['mean_are']:.4f} | {r['worst_obstacle_count_are']:.4f}"
+            f" | {r['type3_rate']:.4f} | {r['pose_success']:.3f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def learning_curve_png(rows: Sequence[dict[str, Any]], paper_mean_are: float = 0.0458) -> bytes:
+    """The learning curve as a PNG: mean and worst ARE against training scenes."""
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(5.0, 3.4), dpi=110)
+    ax = fig.add_subplot(1, 1, 1)
+    n = [r["train_scenes"] for r in rows]
+    ax.plot(n, [r["mean_are"] for r in rows], "o-", label="mean ARE")
+    ax.plot(n, [r["worst_obstacle_count_are"] for r in rows], "s--", label="worst obstacle count")
+    ax.axhline(paper_mean_are, color="grey", lw=0.8, ls=":", label="paper, mean ARE")
+    ax.set_xlabel("training scenes")
+    ax.set_ylabel("ARE (ERS units)")
+    ax.set_ylim(bottom=0.0)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    return buf.getvalue()
