@@ -15,19 +15,22 @@ from ers.learn.datasets import iter_dataset
 
 def main(argv: list[str]) -> int:
     for d in argv:
-        docs = [doc for _, doc in iter_dataset(Path(d))]
-        secs = [float(doc["provenance"]["seconds"]) for doc in docs]
-        counts = Counter(int(doc["obstacle_count"]) for doc in docs)
-        seeds = [int(doc["scene_seed"]) for doc in docs]
-        versions = {doc["provenance"]["labeller_version"] for doc in docs}
-        procs = {doc["provenance"].get("processes") for doc in docs}
-        print(
-            f"{d}: {len(docs)} scenes, obstacle counts {dict(sorted(counts.items()))}, "
-            f"scene seeds {min(seeds)}..{max(seeds)}, labeller {sorted(versions)}, "
-            f"processes {sorted(p for p in procs if p is not None)}; labelling time "
-            f"{sum(secs) / 60:.1f} min in all, median {statistics.median(secs):.1f} s, "
-            f"min {min(secs):.1f} s, max {max(secs):.1f} s per scene"
-        )
+        all_docs = [doc for _, doc in iter_dataset(Path(d))]
+        by_version: dict[str, list[dict]] = {}
+        for doc in all_docs:
+            by_version.setdefault(str(doc["provenance"]["labeller_version"]), []).append(doc)
+        for version, docs in sorted(by_version.items()):
+            secs = [float(doc["provenance"]["seconds"]) for doc in docs]
+            counts = Counter(int(doc["obstacle_count"]) for doc in docs)
+            seeds = [int(doc["scene_seed"]) for doc in docs]
+            procs = {doc["provenance"].get("processes") for doc in docs}
+            print(
+                f"{d}, labeller {version}: {len(docs)} scenes, obstacle counts "
+                f"{dict(sorted(counts.items()))}, scene seeds {min(seeds)}..{max(seeds)}, "
+                f"processes {sorted(p for p in procs if p is not None)}; labelling time "
+                f"{sum(secs) / 60:.1f} min in all, median {statistics.median(secs):.1f} s, "
+                f"min {min(secs):.1f} s, max {max(secs):.1f} s per scene"
+            )
     return 0
 
 
