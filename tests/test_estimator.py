@@ -95,9 +95,14 @@ def test_other_target_warns(model: ErsEstimator) -> None:
 
 
 def test_hand_clearance_bounds_the_exact_labels(scenes: list[LabelResult]) -> None:
+    """With as many rolls as the labeller's goals use (32 cached + 96 repair, offset), a
+    direction whose open hand is blocked at every roll is rarely labelled reachable. (The
+    estimator's ``open_ers`` feature samples 8 rolls: on these scenes, with labeller-2
+    labels among them, 445 of 2063 reachable cells had a labelled direction that the
+    8-roll check called blocked.)"""
     used_blocked = cells = 0
     for lab in scenes:
-        clear = hand_clear_mask(lab.scene)
+        clear = hand_clear_mask(lab.scene, rolls=192)
         m = np.asarray(lab.mask)
         used_blocked += int(((m & ~clear & FULL_MASK) != 0).sum())
         cells += int((m != 0).sum())
