@@ -256,17 +256,19 @@ def ablation(
         if progress:
             progress(name)
         est = ErsEstimator(feature_names=feats, random_state=seed).fit(train_labels, free)
-        m = evaluate(est, eval_labels)
-        rows.append(
-            {
-                "features": name,
-                "mean_are": m["mean_are"],
-                "worst_obstacle_count_are": max(m["are_by_obstacles"].values()),
-                "type3_rate": m["type3_rate"],
-                "pose_success": m["pose_success"],
-            }
-        )
+        rows.append({"features": name, **_summary_row(est, eval_labels)})
     return rows
+
+
+def _summary_row(est: ErsEstimator, eval_labels: Sequence[LabelResult]) -> dict[str, Any]:
+    """The figures of one trained model that the ablation and learning-curve rows show."""
+    m = evaluate(est, eval_labels)
+    return {
+        "mean_are": m["mean_are"],
+        "worst_obstacle_count_are": max(m["are_by_obstacles"].values()),
+        "type3_rate": m["type3_rate"],
+        "pose_success": m["pose_success"],
+    }
 
 
 def ablation_table(rows: Sequence[dict[str, Any]]) -> str:
@@ -299,16 +301,7 @@ def learning_curve(
         if progress:
             progress(f"{n} training scenes")
         est = ErsEstimator(random_state=seed).fit(train_labels[:n], free)
-        m = evaluate(est, eval_labels)
-        rows.append(
-            {
-                "train_scenes": n,
-                "mean_are": m["mean_are"],
-                "worst_obstacle_count_are": max(m["are_by_obstacles"].values()),
-                "type3_rate": m["type3_rate"],
-                "pose_success": m["pose_success"],
-            }
-        )
+        rows.append({"train_scenes": n, **_summary_row(est, eval_labels)})
     return rows
 
 
