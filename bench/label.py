@@ -1,6 +1,11 @@
 """Benchmark of the exact labeller (run by hand; prints figures, asserts nothing).
 
     .venv/bin/python bench/label.py [--scenes-per-count 3] [--processes 2] [--skip-naive]
+        [--cache DIR] [--eval-stream]
+
+--cache DIR reuses a (warm) capability cache instead of a fresh one; --eval-stream labels
+scenes 700..700+9k-1 of the evaluation set's seed stream (1..9 obstacles, k =
+--scenes-per-count; not in the committed data) instead of the 1, 5 and 9 obstacle set.
 
 1. One-time cost: capability cache (IK, per cell) and the empty-scene bound of the default
    grid (the strongest search), in a fresh cache directory.
@@ -58,15 +63,22 @@ def main() -> int:
     ap.add_argument("--scenes-per-count", type=int, default=3)
     ap.add_argument("--processes", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--skip-naive", action="store_true")
+    ap.add_argument("--cache", default=None, help="capability cache to reuse (default: fresh)")
+    ap.add_argument("--eval-stream", action="store_true")
     args = ap.parse_args()
 
-    cache = tempfile.mkdtemp(prefix="ers-bench-cache-")
+    cache = args.cache or tempfile.mkdtemp(prefix="ers-bench-cache-")
     os.environ["ERS_CACHE_DIR"] = cache
     from ers.exact import ExactLabeller
+    from ers.learn.datasets import scene_spec
     from ers.scene import Scene
     from ers.scene.generator import random_scene
 
-    print(f"processes={args.processes}, fresh cache {cache}")
+    if args.eval_stream:
+        specs = [scene_spec(2, 700 + i) for i in range(9 * args.scenes_per_count)]
+    else:
+        specs = [(n, 500 + 10 * n + k) for n in (1, 5, 9) for k in range(args.scenes_per_count)]
+    print(f"processes={args.processes}, {'given' if args.cache else 'fresh'} cache {cache}")
     with ExactLabeller(processes=args.processes) as lab:
         t0 = time.perf_counter()
         norm = lab.normaliser(Scene().target, 0.0)
@@ -78,26 +90,25 @@ def main() -> int:
         times: list[float] = []
         problems = 0
         per_count: dict[int, list[float]] = {}
-        for n in (1, 5, 9):
-            for k in range(args.scenes_per_count):
-                scene = random_scene(n, 500 + 10 * n + k)
-                t = time.perf_counter()
-                res = lab.label(scene)
-                dt = time.perf_counter() - t
-                st = res.provenance["stats"]
-                decided = st["direct_successes"] + st["rrt_problems"]
-                problems += decided
-                times.append(dt)
-                per_count.setdefault(n, []).append(dt)
-                print(
-                    f"  {n} obstacles, seed {500 + 10 * n + k}: {dt:6.2f} s, "
-                    f"{decided} planning problems ({st['direct_successes']} straight, "
-                    f"{st['rrt_problems']} RRT-Connect, {st['rrt_successes']} solved), "
-                    f"{st['goal_repairs']} goal repairs ({st['goal_repair_successes']} worked), "
-                    f"{st['path_repairs']} path repairs, "
-                    f"{st['validity_checks']} collision checks, max CDGT "
-                    f"{max(max(r) for r in res.cdgt)}"
-                )
+        for n, seed in specs:
+            scene = random_scene(n, seed)
+            t = time.perf_counter()
+            res = lab.label(scene)
+            dt = time.perf_counter() - t
+            st = res.provenance["stats"]
+            decided = st["direct_successes"] + st["rrt_problems"]
+            problems += decided
+            times.append(dt)
+            per_count.setdefault(n, []).append(dt)
+            print(
+                f"  {n} obstacles, seed {seed}: {dt:6.2f} s, "
+                f"{decided} planning problems ({st['direct_successes']} straight, "
+                f"{st['rrt_problems']} RRT-Connect, {st['rrt_successes']} solved), "
+                f"{st['goal_repairs']} goal repairs ({st['goal_repair_successes']} worked), "
+                f"{st['path_repairs']} path repairs, "
+                f"{st['validity_checks']} collision checks, max CDGT "
+                f"{max(max(r) for r in res.cdgt)}"
+            )
         med = statistics.median(times)
         print(
             f"per scene: median {med:.2f} s, min {min(times):.2f} s, max {max(times):.2f} s "
@@ -106,7 +117,7 @@ def main() -> int:
         for n, ts in per_count.items():
             print(f"  {n} obstacles: median {statistics.median(ts):.2f} s")
         print(f"planning problems decided per second: {problems / sum(times):.1f}")
-    if not args.skip_naive:
+    if not args.skip_naive and not args.eval_stream:
         scene = random_scene(5, 550)
         dt, total, rrt = naive_label(scene, args.processes)
         fast = per_count[5][0]
