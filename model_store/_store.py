@@ -44,6 +44,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from ers.fileio import atomic_write_bytes, fsync_dir
 from model_store.errors import (
     IntegrityError,
     InvalidArmName,
@@ -238,12 +239,12 @@ class ModelStore:
             try:
                 _write_new_file(tmp / ARTIFACT_NAME, data)
                 _write_new_file(tmp / MANIFEST_NAME, text.encode("utf-8"))
-                _fsync_dir(tmp)
+                fsync_dir(tmp)
                 os.rename(tmp, final)
             except BaseException:
                 shutil.rmtree(tmp, ignore_errors=True)
                 raise
-            _fsync_dir(arm_dir)
+            fsync_dir(arm_dir)
             logger.info("published model %s/%s (%d bytes)", arm, version, len(data))
             if activate:
                 self._set_active_locked(arm_dir, version, action="activate")
@@ -307,7 +308,7 @@ class ModelStore:
                     entry.unlink()
                 removed.append(entry.name)
             if removed:
-                _fsync_dir(arm_dir)
+                fsync_dir(arm_dir)
         for name in removed:
             logger.info("removed incomplete write %s/%s", arm, name)
         return removed
@@ -586,16 +587,9 @@ def _write_new_file(path: Path, data: bytes, mode: int = _FILE_MODE) -> None:
 
 
 def _atomic_write(directory: Path, name: str, data: bytes) -> None:
-    """Replace ``directory/name`` by ``data``: temp file, fsync, os.replace, fsync dir."""
-    tmp = directory / f"{TMP_PREFIX}{name}-{secrets.token_hex(4)}"
-    try:
-        _write_new_file(tmp, data, mode=0o644)
-        os.replace(tmp, directory / name)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            tmp.unlink()
-        raise
-    _fsync_dir(directory)
+    """Replace ``directory/name`` by ``data`` (temp file named with ``TMP_PREFIX``, so
+    recovery sweeps a leftover; fsync, os.replace, fsync dir): the project's one helper."""
+    atomic_write_bytes(directory / name, data, tmp_prefix=f"{TMP_PREFIX}{name}-")
 
 
 def _append_line(path: Path, line: str) -> None:
@@ -603,14 +597,6 @@ def _append_line(path: Path, line: str) -> None:
     fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_APPEND | os.O_CLOEXEC, 0o644)
     try:
         os.write(fd, (line + "\n").encode("utf-8"))
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def _fsync_dir(directory: Path) -> None:
-    fd = os.open(directory, os.O_RDONLY | os.O_DIRECTORY | os.O_CLOEXEC)
-    try:
         os.fsync(fd)
     finally:
         os.close(fd)
