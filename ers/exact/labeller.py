@@ -41,8 +41,11 @@ Cell = tuple[int, int]  # (row iy, column ix)
 
 
 # --------------------------------------------------------------------------- one cell
-def _cell_xy(grid: Grid, iy: int, ix: int) -> tuple[float, float]:
-    pts = grid.points()
+def _cell_xy(
+    grid: Grid, iy: int, ix: int, pts: npt.NDArray[np.float64] | None = None
+) -> tuple[float, float]:
+    """Centre (m) of cell (iy, ix); pass ``grid.points()`` when looping over cells."""
+    pts = grid.points() if pts is None else pts
     return float(pts[iy, ix, 0]), float(pts[iy, ix, 1])
 
 
@@ -239,8 +242,9 @@ def _chunk_worker(task: Task) -> CellLabels:
         # the bound of a cell is its own: no table, every base position planned
         res = label_cells(scene, cells, config=config, bound=None, strong=True)
         key = bound_key(scene.target, scene.base_z, config)
+        pts = scene.grid.points()
         for (iy, ix), m in zip(res.cells, res.mask, strict=True):
-            write_bound(key, _cell_xy(scene.grid, iy, ix), m)
+            write_bound(key, _cell_xy(scene.grid, iy, ix, pts), m)
         return res
     bound = None if bound_rows is None else {(r[0], r[1]): r[2] for r in bound_rows}
     return label_cells(scene, cells, config=config, bound=bound)
@@ -444,8 +448,9 @@ class ExactLabeller:
         key = bound_key(target, base_z, self.config)
         out: dict[Cell, int] = {}
         missing: list[Cell] = []
+        pts = grid.points()
         for iy, ix in cells:
-            m = read_bound(key, _cell_xy(grid, iy, ix))
+            m = read_bound(key, _cell_xy(grid, iy, ix, pts))
             if m is None:
                 missing.append((iy, ix))
             else:
@@ -509,7 +514,7 @@ class ExactLabeller:
         n = 0
         for iy in range(scene.grid.ny):
             for ix in range(scene.grid.nx):
-                xy = _cell_xy(scene.grid, iy, ix)
+                xy = _cell_xy(scene.grid, iy, ix, pts)
                 if feasible[iy, ix] and read_bound(key, xy) is None:
                     write_bound(key, xy, int(label.mask[iy][ix]))
                     n += 1

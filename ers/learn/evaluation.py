@@ -271,17 +271,22 @@ def _summary_row(est: ErsEstimator, eval_labels: Sequence[LabelResult]) -> dict[
     }
 
 
-def ablation_table(rows: Sequence[dict[str, Any]]) -> str:
+def _summary_table(title: str, key: str, align: str, rows: Sequence[dict[str, Any]]) -> str:
+    """Markdown table of :func:`_summary_row` rows, first column ``rows[i][key]``."""
     lines = [
-        "| features | mean ARE | worst obstacle-count ARE | Type 3 / P | pose success |",
-        "|---|---:|---:|---:|---:|",
+        f"| {title} | mean ARE | worst obstacle-count ARE | Type 3 / P | pose success |",
+        f"|{align}|---:|---:|---:|---:|",
     ]
     for r in rows:
         lines.append(
-            f"| {r['features']} | {r['mean_are']:.4f} | {r['worst_obstacle_count_are']:.4f} | "
+            f"| {r[key]} | {r['mean_are']:.4f} | {r['worst_obstacle_count_are']:.4f} | "
             f"{r['type3_rate']:.4f} | {r['pose_success']:.3f} |"
         )
     return "\n".join(lines) + "\n"
+
+
+def ablation_table(rows: Sequence[dict[str, Any]]) -> str:
+    return _summary_table("features", "features", "---", rows)
 
 
 def learning_curve(
@@ -306,16 +311,7 @@ def learning_curve(
 
 
 def learning_curve_table(rows: Sequence[dict[str, Any]]) -> str:
-    lines = [
-        "| training scenes | mean ARE | worst obstacle-count ARE | Type 3 / P | pose success |",
-        "|---:|---:|---:|---:|---:|",
-    ]
-    for r in rows:
-        lines.append(
-            f"| {r['train_scenes']} | {r['mean_are']:.4f} | {r['worst_obstacle_count_are']:.4f}"
-            f" | {r['type3_rate']:.4f} | {r['pose_success']:.3f} |"
-        )
-    return "\n".join(lines) + "\n"
+    return _summary_table("training scenes", "train_scenes", "---:", rows)
 
 
 def learning_curve_png(rows: Sequence[dict[str, Any]], paper_mean_are: float = 0.0458) -> bytes:
