@@ -21,8 +21,9 @@ from ers.errors import PlanningError
 
 #: Bumped whenever a change to the labeller can change a label; part of every cache key
 #: and of the provenance of every label. 2: dense roll goals, goal repair, path repair,
-#: a stronger empty-scene bound.
-LABELLER_VERSION = "2"
+#: a stronger empty-scene bound. 3: a larger repair pool (24 seeds, 128 goals), which
+#: the truth test showed recovers about half of the pairs version 2 missed.
+LABELLER_VERSION = "3"
 
 #: Fields that fix the capability cache (IK goals); the others only change planning.
 GOAL_FIELDS = (
@@ -95,8 +96,8 @@ class PlannerConfig:
     ik_seeds: int = 12
     max_goals: int = 32
     repair_rolls: int = 96
-    repair_seeds: int = 12
-    max_repair_goals: int = 48
+    repair_seeds: int = 24
+    max_repair_goals: int = 128
     path_repairs: int = 3
     bound_iterations_factor: int = 10
     bound_seeds: int = 3
