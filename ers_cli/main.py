@@ -143,8 +143,15 @@ def cmd_plot(args: argparse.Namespace) -> int:
     from ers.plot import load_label, plot_label
 
     label = load_label(Path(args.label))
-    plot_label(label, Path(args.out), title=args.title)
-    print(f"wrote {args.out}")
+    if args.style == "paper":
+        plot_label(label, Path(args.out), title=args.title)
+    else:
+        from ers.heatmap import render_png
+
+        out = Path(args.out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_bytes(render_png(label, title=args.title))
+    print(f"wrote {args.out} ({args.style} style)")
     return 0
 
 
@@ -299,7 +306,7 @@ def _load_estimator(args: argparse.Namespace) -> tuple[Any, str]:
 
 def cmd_estimate(args: argparse.Namespace) -> int:
     from ers.estimate.document import estimate_document
-    from ers.plot import render
+    from ers.heatmap import render_png
     from ers.scene import load_scene
 
     scene = _scene_with_grid(load_scene(Path(args.scene)), args)
@@ -310,7 +317,7 @@ def cmd_estimate(args: argparse.Namespace) -> int:
     doc = estimate_document(est, scene, top_k=args.top_k, current_xy=current, model_version=version)
     _write_json(Path(args.out), doc)
     if args.png:
-        png = render({**doc, "scene": scene.to_json_dict()}, title=f"Estimated ERS ({version})")
+        png = render_png(doc, title=f"Estimated ERS ({version})", scene=scene)
         Path(args.png).parent.mkdir(parents=True, exist_ok=True)
         Path(args.png).write_bytes(png)
     best = doc["best"]
@@ -420,6 +427,58 @@ def cmd_models_activate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_models_migrate(args: argparse.Namespace) -> int:
+    """Convert every format-2 model of the store to the current artifact format.
+
+    Versions are immutable, so each old one is published again as a new version (its
+    manifest fields plus ``migrated_from``); an old active version's copy becomes active.
+    Runs again safely: versions already converted, or current, are skipped.
+    """
+    from ers.estimate.estimator import (
+        MIGRATABLE_FORMATS,
+        MODEL_FORMAT,
+        ModelError,
+        artifact_format,
+        migrate_artifact,
+    )
+    from model_store import IntegrityError
+
+    store = _store(args)
+    converted = skipped = failed = 0
+    for arm in store.list_arms():
+        active = store.active_version(arm)
+        versions = store.list_versions(arm)
+        done = {m.fields.get("migrated_from") for m in versions}
+        for m in versions:
+            try:
+                data, _ = store.load_artifact(m.version, arm)
+            except IntegrityError as exc:
+                print(f"{arm}/{m.version}: not migrated, it does not verify ({exc})")
+                failed += 1
+                continue
+            fmt = artifact_format(data)
+            if fmt == MODEL_FORMAT or m.version in done:
+                skipped += 1
+                continue
+            if fmt not in MIGRATABLE_FORMATS:
+                print(f"{arm}/{m.version}: not migrated, unknown artifact format {fmt!r}")
+                failed += 1
+                continue
+            try:
+                new = migrate_artifact(data, str(m.fields.get("feature_set_version")))
+            except ModelError as exc:
+                print(f"{arm}/{m.version}: not migrated: {exc}")
+                failed += 1
+                continue
+            fields = {**m.fields, "migrated_from": m.version, "artifact_format": MODEL_FORMAT}
+            out = store.publish(new, fields, arm=arm, activate=m.version == active)
+            flag = " (now active)" if m.version == active else ""
+            print(f"{arm}/{m.version} -> {out.version}: format {fmt} -> {MODEL_FORMAT}{flag}")
+            converted += 1
+    print(f"migrated {converted}, already current {skipped}, refused {failed}")
+    return 1 if failed else 0
+
+
 def cmd_models_rollback(args: argparse.Namespace) -> int:
     store = _store(args)
     print(f"rolled back; active model is now {store.rollback()}")
@@ -492,6 +551,12 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("label", help="label JSON file (from ers label)")
     plot.add_argument("--out", required=True, help="PNG file to write")
     plot.add_argument("--title", default=None)
+    plot.add_argument(
+        "--style",
+        choices=("fast", "paper"),
+        default="fast",
+        help="fast: the service's picture (Pillow, milliseconds); paper: matplotlib, for print",
+    )
     plot.set_defaults(func=cmd_plot)
 
     dataset = sub.add_parser("dataset", help="datasets of exactly labelled random scenes")
@@ -568,6 +633,11 @@ def build_parser() -> argparse.ArgumentParser:
     mr = models_sub.add_parser("rollback")
     mr.add_argument("--store", default=None, help=store_help)
     mr.set_defaults(func=cmd_models_rollback)
+    mm = models_sub.add_parser(
+        "migrate", help="convert models stored in an old artifact format (publishes copies)"
+    )
+    mm.add_argument("--store", default=None, help=store_help)
+    mm.set_defaults(func=cmd_models_migrate)
 
     demo = sub.add_parser(
         "demo", help="train a model if none, estimate the example scene (--exact: label it too)"

@@ -9,10 +9,9 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Body, Depends, Header, Request, Response, status
 
 from ers.estimate.document import estimate_document
-from ers.plot import render
+from ers.heatmap import render_png
 from ers.scene import Scene
 from model_store import Manifest
-from service.app import ServiceState
 from service.errors import Forbidden, NotFound, Unauthorized, Unavailable, UnsupportedMediaType
 from service.queue import JobQueue
 from service.schemas import (
@@ -31,6 +30,7 @@ from service.schemas import (
     ModelList,
     RetrainRequest,
 )
+from service.state import ServiceState
 
 PNG = "image/png"
 JSON = "application/json"
@@ -167,9 +167,8 @@ def estimate(
         model_version=model.manifest.version,
     )
     if wants_png(accept):
-        doc["scene"] = scene.to_json_dict()
-        with state.png_lock:
-            png = render(doc, title=f"Estimated ERS (model {model.manifest.version})")
+        title = f"Estimated ERS (model {model.manifest.version})"
+        png = render_png(doc, title=title, scene=scene)
         return Response(png, media_type=PNG)
     text = json.dumps(doc, separators=(",", ":"), allow_nan=False)
     return Response(text, media_type=JSON)
