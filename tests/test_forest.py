@@ -20,7 +20,7 @@ def test_per_tree_outputs_match_scikit_learn_exactly() -> None:
     ).fit(x, y)
     trees = [e.tree_ for e in model.estimators_]
     cols = [np.asarray(f, dtype=np.int64) for f in model.estimators_features_]
-    forest = CompactForest(trees, cols)
+    forest = CompactForest.from_sklearn(trees, cols)
     probe = np.concatenate([x[:500], rng.random((500, 6)).astype(np.float32)])
     got = forest.predict_all(probe)
     want = np.stack(

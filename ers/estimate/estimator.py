@@ -50,9 +50,13 @@ DEFAULT_FEATURES = ALL_FEATURES
 #: keeps Type 3 errors (act = 0, est > 0) rare. 0.05 is 0.7 of one direction's step
 #: (1 / 14); it was chosen on a split of the training set, never on the evaluation set.
 DEFAULT_ZERO_BELOW = 0.05
+#: Version of the artifact layout written by ``ErsEstimator.to_bytes``. 3: the compact
+#: forest's own arrays (loaded with numpy alone); 2: scikit-learn's private tree state,
+#: refused on load, converted by ``ers models migrate`` (:func:`migrate_artifact`).
+MODEL_FORMAT = 3
+#: Formats :func:`migrate_artifact` converts.
+MIGRATABLE_FORMATS = (2,)
 #: Version of the estimator's feature pipeline, recorded in every model's manifest.
-#: Version of the artifact layout written by ``ErsEstimator.to_bytes``.
-MODEL_FORMAT = 2
 ESTIMATOR_FEATURE_VERSION = f"{FEATURE_SET_VERSION}+free_ers.1+open_ers.1+goal_ers.1"
 
 
@@ -255,28 +259,25 @@ class ErsEstimator:
         return self
 
     def _prepare(self) -> None:
-        """Cache what prediction needs: the raw trees and which columns each one sees."""
+        """Convert the fitted scikit-learn trees into the compact forest prediction uses."""
         model = self.model_
-        self._set_trees(
-            [est.tree_ for est in model.estimators_],
-            [np.asarray(f, dtype=np.int64) for f in model.estimators_features_],
+        self._set_forest(
+            CompactForest.from_sklearn(
+                [est.tree_ for est in model.estimators_],
+                [np.asarray(f, dtype=np.int64) for f in model.estimators_features_],
+            )
         )
 
-    def _set_trees(self, trees: list[Any], cols: list[npt.NDArray[np.int64]]) -> None:
-        self._trees = trees
-        self._cols = cols
-        self._forest = CompactForest(trees, cols)
-        # compile the traversal now (about 0.5 s once per process), not in the first request
+    def _set_forest(self, forest: CompactForest) -> None:
+        self._forest = forest
+        # compile (or load from numba's cache) the traversal now, not in the first request
         self._forest.predict_all(np.zeros((1, len(self.feature_names)), dtype=np.float32))
         free = getattr(self, "free_map_", None)
         if free is not None and free.spheres is not None and "goal_ers" in self.feature_names:
             free.spheres.warm_up()
-        self._all_cols = all(len(c) == len(self.feature_names) for c in self._cols) and all(
-            np.array_equal(c, np.arange(len(self.feature_names))) for c in self._cols
-        )
 
     def _check_fitted(self) -> None:
-        if not hasattr(self, "_trees"):
+        if not hasattr(self, "_forest"):
             raise ModelError("the estimator is not trained")
 
     # ------------------------------------------------------------------ predict
@@ -339,12 +340,16 @@ class ErsEstimator:
     def to_bytes(self) -> bytes:
         """The model as a compressed ``.npz`` of plain numeric arrays and a JSON header.
 
-        No pickle: loading never executes code, whatever the bytes (a crafted file is
-        refused as malformed). The store's digest check comes on top of that.
+        Format 3: the compact forest's arrays (``forest_feature``, ``forest_threshold``,
+        ``forest_left``, ``forest_right``, ``forest_value``, ``forest_roots``), the
+        empty-scene map and its goal spheres, and a header with the parameters and the
+        feature-set version. No pickle and no scikit-learn state: loading never executes
+        code and needs numpy alone. The store's digest check comes on top of that.
         """
         self._check_fitted()
         header: dict[str, Any] = {
             "format": MODEL_FORMAT,
+            "feature_set_version": ESTIMATOR_FEATURE_VERSION,
             "params": {
                 "n_estimators": self.n_estimators,
                 "feature_names": list(self.feature_names),
@@ -352,93 +357,55 @@ class ErsEstimator:
                 "random_state": self.random_state,
                 "zero_below": self.zero_below,
             },
-            "n_trees": len(self._trees),
+            "n_trees": self._forest.n_trees,
             "n_features": len(self.feature_names),
-            "max_depth": [int(t.max_depth) for t in self._trees],
             "n_training_examples": self.n_training_examples_,
             "training_target": self.training_target_,
             "training_base_z": self.training_base_z_,
             "fit_seconds": self.fit_seconds_,
             "free_map": None,
         }
-        arrays: dict[str, Any] = {}
-        for i, tree in enumerate(self._trees):
-            state = tree.__getstate__()
-            arrays[f"tree{i}_nodes"] = state["nodes"]
-            arrays[f"tree{i}_values"] = state["values"]
-            arrays[f"tree{i}_cols"] = self._cols[i]
-        free = self.free_map_
-        if free is not None:
-            header["free_map"] = {
-                "normaliser": free.normaliser,
-                "target": free.target,
-                "base_z": free.base_z,
-                "spheres_grid": None if free.spheres is None else free.spheres.grid,
-            }
-            arrays.update(free_xs=free.xs, free_ys=free.ys, free_ers=free.ers, free_mask=free.mask)
-            if free.spheres is not None:
-                arrays.update(
-                    sph_centres=free.spheres.centres,
-                    sph_radii=free.spheres.radii,
-                    sph_bound_centres=free.spheres.bound_centres,
-                    sph_bound_radii=free.spheres.bound_radii,
-                )
-        arrays["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
-        buf = io.BytesIO()
-        np.savez_compressed(buf, **arrays)
-        return buf.getvalue()
+        arrays: dict[str, Any] = {f"forest_{k}": v for k, v in self._forest.arrays().items()}
+        arrays.update(_free_map_arrays(self.free_map_, header))
+        return _savez(header, arrays)
 
     @classmethod
     def from_verified_bytes(cls, data: bytes) -> ErsEstimator:
-        """Rebuild from :meth:`to_bytes` output (numeric arrays only, never unpickled)."""
-        from sklearn.tree._tree import NODE_DTYPE, Tree
+        """Rebuild from :meth:`to_bytes` output (numeric arrays only, never unpickled).
 
+        A format-2 artifact (scikit-learn's tree state) is refused with a message naming
+        ``ers models migrate``; anything malformed raises ModelError.
+        """
         try:
             with np.load(io.BytesIO(data), allow_pickle=False) as z:
                 header = json.loads(bytes(z["header"]).decode())
-                if header.get("format") != MODEL_FORMAT:
-                    raise ModelError(f"unknown model format {header.get('format')!r}")
+                if not isinstance(header, dict):
+                    raise ModelError("model artifact header is not a JSON object")
+                fmt = header.get("format")
+                if fmt in MIGRATABLE_FORMATS:
+                    raise ModelError(
+                        f"model artifact format {fmt} (scikit-learn tree state) is no longer "
+                        "loaded; convert the store once with `ers models migrate`"
+                    )
+                if fmt != MODEL_FORMAT:
+                    raise ModelError(f"unknown model format {fmt!r}")
+                fsv = header.get("feature_set_version")
+                if fsv != ESTIMATOR_FEATURE_VERSION:
+                    raise ModelError(
+                        f"the model was trained with feature set {fsv!r}; this code computes "
+                        f"{ESTIMATOR_FEATURE_VERSION!r}: retrain it"
+                    )
                 est = cls(**header["params"])
                 n_features = int(header["n_features"])
-                trees, cols = [], []
-                for i in range(int(header["n_trees"])):
-                    nodes = z[f"tree{i}_nodes"]
-                    values = z[f"tree{i}_values"]
-                    if nodes.dtype != np.dtype(NODE_DTYPE) or values.dtype != np.float64:
-                        raise ModelError(f"tree {i} does not have scikit-learn's node layout")
-                    tree = Tree(n_features, np.array([1], dtype=np.intp), 1)
-                    tree.__setstate__(
-                        {
-                            "max_depth": int(header["max_depth"][i]),
-                            "node_count": len(nodes),
-                            "nodes": nodes,
-                            "values": values,
-                        }
-                    )
-                    trees.append(tree)
-                    cols.append(np.asarray(z[f"tree{i}_cols"], dtype=np.int64))
-                fm = header["free_map"]
-                free = None
-                if fm is not None:
-                    spheres = None
-                    if fm["spheres_grid"] is not None:
-                        spheres = GoalSpheres(
-                            centres=z["sph_centres"],
-                            radii=z["sph_radii"],
-                            grid=fm["spheres_grid"],
-                            bound_centres=z["sph_bound_centres"],
-                            bound_radii=z["sph_bound_radii"],
-                        )
-                    free = FreeMap(
-                        xs=z["free_xs"],
-                        ys=z["free_ys"],
-                        ers=z["free_ers"],
-                        mask=z["free_mask"],
-                        normaliser=int(fm["normaliser"]),
-                        target=dict(fm["target"]),
-                        base_z=float(fm["base_z"]),
-                        spheres=spheres,
-                    )
+                if n_features != len(est.feature_names):
+                    raise ModelError("model header: n_features does not match feature_names")
+                forest = CompactForest.from_arrays(
+                    {k[len("forest_") :]: z[k] for k in z.files if k.startswith("forest_")},
+                    n_features,
+                )
+                if forest.n_trees != int(header["n_trees"]):
+                    raise ModelError("model header: n_trees does not match the forest")
+                free = _free_map_from(header, z)
         except ModelError:
             raise
         except (
@@ -456,8 +423,135 @@ class ErsEstimator:
         est.training_target_ = dict(header["training_target"])
         est.training_base_z_ = float(header["training_base_z"])
         est.fit_seconds_ = float(header["fit_seconds"])
-        est._set_trees(trees, cols)
+        est._set_forest(forest)
         return est
+
+
+def _savez(header: dict[str, Any], arrays: dict[str, Any]) -> bytes:
+    arrays = {**arrays, "header": np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)}
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    return buf.getvalue()
+
+
+def _free_map_arrays(free: FreeMap | None, header: dict[str, Any]) -> dict[str, Any]:
+    """The empty-scene map's arrays; its scalars go into ``header["free_map"]``."""
+    if free is None:
+        header["free_map"] = None
+        return {}
+    header["free_map"] = {
+        "normaliser": free.normaliser,
+        "target": free.target,
+        "base_z": free.base_z,
+        "spheres_grid": None if free.spheres is None else free.spheres.grid,
+    }
+    arrays: dict[str, Any] = {
+        "free_xs": free.xs,
+        "free_ys": free.ys,
+        "free_ers": free.ers,
+        "free_mask": free.mask,
+    }
+    if free.spheres is not None:
+        arrays.update(
+            sph_centres=free.spheres.centres,
+            sph_radii=free.spheres.radii,
+            sph_bound_centres=free.spheres.bound_centres,
+            sph_bound_radii=free.spheres.bound_radii,
+        )
+    return arrays
+
+
+def _free_map_from(header: dict[str, Any], z: Any) -> FreeMap | None:
+    fm = header["free_map"]
+    if fm is None:
+        return None
+    spheres = None
+    if fm["spheres_grid"] is not None:
+        spheres = GoalSpheres(
+            centres=z["sph_centres"],
+            radii=z["sph_radii"],
+            grid=fm["spheres_grid"],
+            bound_centres=z["sph_bound_centres"],
+            bound_radii=z["sph_bound_radii"],
+        )
+    return FreeMap(
+        xs=z["free_xs"],
+        ys=z["free_ys"],
+        ers=z["free_ers"],
+        mask=z["free_mask"],
+        normaliser=int(fm["normaliser"]),
+        target=dict(fm["target"]),
+        base_z=float(fm["base_z"]),
+        spheres=spheres,
+    )
+
+
+def artifact_format(data: bytes) -> int | None:
+    """The ``format`` of a model artifact's header, or None when it has none."""
+    try:
+        with np.load(io.BytesIO(data), allow_pickle=False) as z:
+            header = json.loads(bytes(z["header"]).decode())
+        fmt = header.get("format") if isinstance(header, dict) else None
+        return fmt if isinstance(fmt, int) else None
+    except (KeyError, ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error):
+        return None
+
+
+def migrate_artifact(data: bytes, feature_set_version: str) -> bytes:
+    """Convert a format-2 artifact (scikit-learn tree records) to the current format.
+
+    ``feature_set_version`` is the one recorded when the model was trained (its
+    manifest's field); a model of another feature set than this code's is refused, since
+    it would be loaded and then computed wrongly. Reads the records' fields with numpy
+    alone; the converted forest gives the same outputs as the old one (the conversion
+    training uses). The result is checked by loading it. Raises ModelError otherwise.
+    """
+    if feature_set_version != ESTIMATOR_FEATURE_VERSION:
+        raise ModelError(
+            f"the model was trained with feature set {feature_set_version!r}; this code "
+            f"computes {ESTIMATOR_FEATURE_VERSION!r}: retrain instead of migrating"
+        )
+    try:
+        with np.load(io.BytesIO(data), allow_pickle=False) as z:
+            header = json.loads(bytes(z["header"]).decode())
+            if not isinstance(header, dict) or header.get("format") not in MIGRATABLE_FORMATS:
+                fmt = header.get("format") if isinstance(header, dict) else None
+                raise ModelError(f"model artifact format {fmt!r} is not one to migrate")
+            n_trees = int(header["n_trees"])
+            records, cols = [], []
+            for i in range(n_trees):
+                nodes = z[f"tree{i}_nodes"]
+                names = nodes.dtype.names or ()
+                if not {"left_child", "right_child", "feature", "threshold"} <= set(names):
+                    raise ModelError(f"tree {i} has no node records")
+                records.append((nodes, z[f"tree{i}_values"]))
+                cols.append(np.asarray(z[f"tree{i}_cols"], dtype=np.int64))
+            forest = CompactForest.from_node_records(records, cols)
+            rest = {
+                k: z[k]
+                for k in z.files
+                if k != "header" and not (k.startswith("tree") and "_" in k)
+            }
+    except ModelError:
+        raise
+    except (
+        KeyError,
+        TypeError,
+        ValueError,
+        OSError,
+        EOFError,
+        zipfile.BadZipFile,
+        zlib.error,
+    ) as exc:
+        raise ModelError(f"model artifact is not an ERS estimator: {exc}") from exc
+    new_header = {k: v for k, v in header.items() if k != "max_depth"}
+    new_header["format"] = MODEL_FORMAT
+    new_header["feature_set_version"] = feature_set_version
+    arrays = {f"forest_{k}": v for k, v in forest.arrays().items()}
+    arrays.update(rest)
+    out = _savez(new_header, arrays)
+    ErsEstimator.from_verified_bytes(out)  # refuse to hand back anything unloadable
+    return out
 
 
 def default_target() -> Target:

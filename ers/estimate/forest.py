@@ -24,7 +24,7 @@ import numpy.typing as npt
 FloatArray = npt.NDArray[np.float64]
 
 
-@numba.njit(cache=False, nogil=True)  # type: ignore[misc]
+@numba.njit(cache=True, nogil=True)  # type: ignore[misc]
 def _predict(
     x: Any, feature: Any, threshold: Any, left: Any, right: Any, value: Any, roots: Any, out: Any
 ) -> None:  # pragma: no cover - compiled
@@ -39,20 +39,73 @@ def _predict(
             out[t, i] = value[node]
 
 
-class CompactForest:
-    """Flat arrays of many trees; ``predict_all`` gives every tree's output."""
+#: The arrays of a forest, their dtypes: what a model artifact stores (format 3).
+ARRAYS = {
+    "feature": np.int8,
+    "threshold": np.float32,
+    "left": np.int32,
+    "right": np.int32,
+    "value": np.float64,
+    "roots": np.int32,
+}
 
-    def __init__(self, trees: list[Any], cols: list[npt.NDArray[np.int64]]) -> None:
+
+class ForestError(ValueError):
+    """Arrays that do not form a valid forest (wrong dtype, shape or links)."""
+
+
+class CompactForest:
+    """Flat arrays of many trees; ``predict_all`` gives every tree's output.
+
+    Node ``i`` is a leaf when ``left[i] < 0``; otherwise ``x[feature[i]] <= threshold[i]``
+    goes to ``left[i]``, else to ``right[i]``. Leaves hold ``value[i]``. Tree ``t``
+    starts at node ``roots[t]``. Build one with :meth:`from_sklearn` (training) or
+    :meth:`from_arrays` (loading: numpy alone, every link checked).
+    """
+
+    def __init__(
+        self,
+        feature: npt.NDArray[np.int8],
+        threshold: npt.NDArray[np.float32],
+        left: npt.NDArray[np.int32],
+        right: npt.NDArray[np.int32],
+        value: FloatArray,
+        roots: npt.NDArray[np.int32],
+    ) -> None:
+        self.feature = feature
+        self.threshold = threshold
+        self.left = left
+        self.right = right
+        self.value = value
+        self.roots = roots
+
+    @classmethod
+    def from_sklearn(cls, trees: list[Any], cols: list[npt.NDArray[np.int64]]) -> CompactForest:
+        """From fitted scikit-learn trees (``tree_`` objects) and the columns each sees."""
+        nodes_values = []
+        for tree in trees:
+            state = tree.__getstate__()
+            nodes_values.append((state["nodes"], state["values"]))
+        return cls.from_node_records(nodes_values, cols)
+
+    @classmethod
+    def from_node_records(
+        cls, trees: list[tuple[Any, Any]], cols: list[npt.NDArray[np.int64]]
+    ) -> CompactForest:
+        """From scikit-learn's node records (a structured array with ``left_child``,
+        ``right_child``, ``feature``, ``threshold``) and value arrays, one pair per tree.
+
+        Reads only those fields with numpy, so old artifacts can be converted without
+        scikit-learn (``ers models migrate``).
+        """
         feats, thrs, lefts, rights, values, roots = [], [], [], [], [], []
         offset = 0
-        for tree, col in zip(trees, cols, strict=True):
-            state = tree.__getstate__()
-            nodes = state["nodes"]
+        for (nodes, vals), col in zip(trees, cols, strict=True):
             n = len(nodes)
             leaf = nodes["left_child"] < 0
             # map the tree's own feature index to the column of the full feature matrix
             f = np.where(leaf, 0, np.asarray(col)[np.maximum(nodes["feature"], 0)])
-            thr64 = nodes["threshold"]
+            thr64 = np.asarray(nodes["threshold"], dtype=np.float64)
             thr32 = thr64.astype(np.float32)
             over = thr32.astype(np.float64) > thr64
             thr32[over] = np.nextafter(thr32[over], np.float32(-np.inf))
@@ -60,15 +113,62 @@ class CompactForest:
             thrs.append(thr32)
             lefts.append(np.where(leaf, -1, nodes["left_child"] + offset).astype(np.int32))
             rights.append(np.where(leaf, -1, nodes["right_child"] + offset).astype(np.int32))
-            values.append(state["values"].reshape(n, -1)[:, 0].astype(np.float64))
+            values.append(np.asarray(vals).reshape(n, -1)[:, 0].astype(np.float64))
             roots.append(offset)
             offset += n
-        self.feature = np.concatenate(feats)
-        self.threshold = np.concatenate(thrs)
-        self.left = np.concatenate(lefts)
-        self.right = np.concatenate(rights)
-        self.value = np.concatenate(values)
-        self.roots = np.asarray(roots, dtype=np.int32)
+        return cls(
+            np.concatenate(feats),
+            np.concatenate(thrs),
+            np.concatenate(lefts),
+            np.concatenate(rights),
+            np.concatenate(values),
+            np.asarray(roots, dtype=np.int32),
+        )
+
+    @classmethod
+    def from_arrays(cls, arrays: dict[str, Any], n_features: int) -> CompactForest:
+        """From stored arrays (see ``ARRAYS``), refusing anything that is not a forest.
+
+        Checked: dtypes, equal lengths, feature indices within ``n_features``, finite
+        thresholds and values, roots increasing from 0, and every child of an internal node
+        after it and inside its own tree, so every traversal ends at a leaf.
+        """
+        got = {}
+        for name, dtype in ARRAYS.items():
+            a = arrays.get(name)
+            if not isinstance(a, np.ndarray) or a.ndim != 1:
+                raise ForestError(f"forest array {name!r} is missing or not one-dimensional")
+            if a.dtype != np.dtype(dtype):
+                raise ForestError(f"forest array {name!r} is {a.dtype}, expected {np.dtype(dtype)}")
+            got[name] = np.ascontiguousarray(a)
+        n = len(got["left"])
+        if n == 0 or any(len(got[k]) != n for k in ("feature", "threshold", "right", "value")):
+            raise ForestError("forest node arrays are empty or of different lengths")
+        roots = got["roots"]
+        if len(roots) == 0 or roots[0] != 0 or np.any(np.diff(roots) <= 0) or roots[-1] >= n:
+            raise ForestError("forest roots must increase from 0 and lie inside the nodes")
+        left, right = got["left"], got["right"]
+        internal = left >= 0
+        if np.any(internal != (right >= 0)):
+            raise ForestError("a forest node has one child")
+        idx = np.arange(n)
+        end = np.append(roots[1:], n)[np.searchsorted(roots, idx, side="right") - 1]
+        for child in (left, right):
+            c = child[internal]
+            if np.any(c <= idx[internal]) or np.any(c >= end[internal]):
+                raise ForestError("a forest node links outside its tree or backwards")
+        f = got["feature"][internal]
+        if np.any(f < 0) or np.any(f >= n_features):
+            raise ForestError(f"a forest node uses a feature outside 0..{n_features - 1}")
+        if not np.all(np.isfinite(got["threshold"][internal])):
+            raise ForestError("a forest threshold is not finite")
+        if not np.all(np.isfinite(got["value"][~internal])):
+            raise ForestError("a forest leaf value is not finite")
+        return cls(**got)
+
+    def arrays(self) -> dict[str, Any]:
+        """The arrays to store (see ``ARRAYS``)."""
+        return {name: getattr(self, name) for name in ARRAYS}
 
     @property
     def n_trees(self) -> int:

@@ -66,7 +66,7 @@ def link_spheres() -> tuple[npt.NDArray[np.int64], FloatArray, FloatArray]:
     return np.asarray(idx), np.asarray(centres), np.asarray(radii)
 
 
-@numba.njit(cache=False, nogil=True)  # type: ignore[misc]
+@numba.njit(cache=True, nogil=True)  # type: ignore[misc]
 def _open_mask_kernel(
     cand: Any,
     centres: Any,
