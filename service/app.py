@@ -5,10 +5,8 @@ metrics registry of one app."""
 from __future__ import annotations
 
 import logging
-import threading
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
-from dataclasses import dataclass
 
 from fastapi import FastAPI
 from fastapi.routing import APIRoute
@@ -21,27 +19,15 @@ from service.metrics import ServiceMetrics
 from service.middleware import BodyLimitMiddleware, MetricsMiddleware
 from service.model_holder import ModelHolder
 from service.queue import JobQueue
+from service.routes import router
 from service.settings import Settings
+from service.state import ServiceState
 
 logger = logging.getLogger("ers.service")
 
 API_VERSION = "1.0.0"
 #: Seconds to wait for Redis to answer before a request gives up.
 REDIS_TIMEOUT_S = 5.0
-
-
-@dataclass
-class ServiceState:
-    """Everything one app holds; routes reach it through ``StateDep``."""
-
-    settings: Settings
-    store: ModelStore
-    labels: LabelStore
-    models: ModelHolder
-    metrics: ServiceMetrics
-    redis: Redis | None
-    jobs: JobQueue | None
-    png_lock: threading.Lock  # matplotlib's pyplot is not thread-safe
 
 
 def _operation_id(route: APIRoute) -> str:
@@ -73,7 +59,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         metrics=metrics,
         redis=redis,
         jobs=jobs,
-        png_lock=threading.Lock(),
     )
 
     @asynccontextmanager
@@ -103,9 +88,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.ers = state
     install_error_handlers(app)
-
-    from service.routes import router
-
     app.include_router(router)
     # Outermost last: metrics see every request, including those refused as too large.
     app.add_middleware(BodyLimitMiddleware, max_body_bytes=settings.max_body_bytes)

@@ -1,20 +1,26 @@
 """``ers serve`` / ``ers-serve``: the whole system on one machine with one command.
 
-    ers-serve [--host 127.0.0.1] [--port 8000] [--processes N]
+    ers-serve [--host 127.0.0.1] [--port 8000] [--processes N] [--api-processes M]
 
+* Binds the port first: a busy port is reported before anything is started.
 * With ``ERS_REDIS_URL`` unset, starts a private redis-server (loopback, random password,
   append-only file in ``<ERS_DATA_DIR>/redis``); with it set, uses that Redis.
 * If the model store is empty, trains the first model from the committed datasets
   (in this process, before the API starts) so that the first estimate works.
-* Starts N worker processes (``python -m worker.cli``; default: all cores; 0: none) and
-  the API (uvicorn), and stops them all on Ctrl-C or SIGTERM.
+* Starts N worker processes (``python -m worker.cli``; default: all cores; 0: none) at
+  CPU priority nice 10, and M API processes (uvicorn, sharing the one listening socket;
+  default: all cores): estimates are latency-critical and labelling is batch work, so
+  on the same cores the kernel serves requests first and labelling takes what is left.
+  Prints "API on ..." once the socket listens; stops everything on Ctrl-C or SIGTERM.
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
 import os
 import signal
+import socket
 import subprocess
 import sys
 from collections.abc import Sequence
@@ -32,6 +38,10 @@ WORKER_STOP_TIMEOUT_S = 30.0
 #: with busy clients: one that sends its next request just as the server closes the
 #: connection gets a reset (seen under load on 2 cores in bench/load.py).
 KEEP_ALIVE_S = 75
+#: CPU priority of the workers ``ers serve`` starts (see the module docstring).
+WORKER_NICE = 10
+#: Pending connections the listening socket queues.
+BACKLOG = 2048
 
 
 def _say(message: str) -> None:
@@ -98,7 +108,15 @@ def _start_workers(processes: int, redis_url: str, settings: Settings) -> subpro
     env["ERS_REDIS_URL"] = redis_url  # in the environment, not on the command line (ps)
     env["ERS_QUEUE_NAME"] = settings.queue_name
     return subprocess.Popen(
-        [sys.executable, "-m", "worker.cli", "--processes", str(processes)],
+        [
+            sys.executable,
+            "-m",
+            "worker.cli",
+            "--processes",
+            str(processes),
+            "--nice",
+            str(WORKER_NICE),
+        ],
         env=env,
         start_new_session=True,  # we forward the stop signal ourselves
     )
@@ -129,9 +147,54 @@ def build_parser() -> argparse.ArgumentParser:
         "--processes",
         type=int,
         default=None,
-        help="worker processes beside the API (default: all cores; 0: none)",
+        help="labelling worker processes beside the API (default: all cores; 0: none)",
+    )
+    parser.add_argument(
+        "--api-processes",
+        type=int,
+        default=None,
+        help="API processes on the one port (default: all cores, at most 8)",
     )
     return parser
+
+
+class PortBusy(ErsError):
+    """The API's address cannot be bound."""
+
+
+def bind_socket(host: str, port: int) -> socket.socket:
+    """The API's socket, bound (not yet listening), or PortBusy with what to do."""
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    sock = socket.socket(family, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    try:
+        sock.bind((host, port))
+    except OSError as exc:
+        sock.close()
+        if exc.errno == errno.EADDRINUSE:
+            raise PortBusy(
+                f"port {port} on {host} is already in use (another ers serve?); stop that "
+                "process or pick another port with --port"
+            ) from None
+        raise PortBusy(f"cannot listen on {host}:{port}: {exc.strerror or exc}") from None
+    sock.set_inheritable(True)
+    return sock
+
+
+def _uvicorn_config(args: argparse.Namespace, app: object, api_processes: int) -> object:
+    import uvicorn
+
+    return uvicorn.Config(
+        app,  # type: ignore[arg-type]
+        host=args.host,
+        port=args.port,
+        log_level="info",
+        access_log=False,
+        timeout_keep_alive=KEEP_ALIVE_S,
+        backlog=BACKLOG,
+        workers=api_processes,
+        factory=api_processes > 1,
+    )
 
 
 def _raise_interrupt(_signum: int, _frame: FrameType | None) -> None:
@@ -140,9 +203,20 @@ def _raise_interrupt(_signum: int, _frame: FrameType | None) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    processes = args.processes if args.processes is not None else (os.cpu_count() or 1)
+    cores = os.cpu_count() or 1
+    processes = args.processes if args.processes is not None else cores
     if not 0 <= processes <= 256:
         print(f"ers serve: error: --processes must be 0..256, got {processes}", file=sys.stderr)
+        return 2
+    api_processes = args.api_processes if args.api_processes is not None else min(cores, 8)
+    if not 1 <= api_processes <= 64:
+        print(
+            f"ers serve: error: --api-processes must be 1..64, got {api_processes}",
+            file=sys.stderr,
+        )
+        return 2
+    if not 0 <= args.port <= 65535:
+        print(f"ers serve: error: --port must be 0..65535, got {args.port}", file=sys.stderr)
         return 2
     try:
         settings = Settings()
@@ -154,6 +228,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     from service.app import create_app
     from service.embedded_redis import EmbeddedRedis, RedisStartError
 
+    try:
+        sock = bind_socket(args.host, args.port)
+    except PortBusy as exc:
+        print(f"ers serve: error: {exc}", file=sys.stderr)
+        return 2
     # Until uvicorn installs its own handlers, SIGTERM unwinds like Ctrl-C.
     signal.signal(signal.SIGTERM, _raise_interrupt)
     redis_server: EmbeddedRedis | None = None
@@ -172,6 +251,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 f"(full URL with password in {url_file})"
             )
             settings = settings.model_copy(update={"redis_url": SecretStr(url)})
+            # API processes beyond the first build their app from the environment
+            os.environ["ERS_REDIS_URL"] = url
         else:
             _say("using the Redis at ERS_REDIS_URL")
         train_first_model(settings)
@@ -179,22 +260,24 @@ def main(argv: Sequence[str] | None = None) -> int:
             workers = _start_workers(processes, url, settings)
             _say(f"started {processes} worker process(es)")
         _show_example_estimate(settings)
-        app = create_app(settings)
-        _say(f"API on http://{args.host}:{args.port} (Ctrl-C to stop); try:")
+        port = sock.getsockname()[1]
+        sock.listen(BACKLOG)  # connections queue from now on, and are answered shortly
         _say(
-            f"  curl -s -X POST http://{args.host}:{args.port}/v1/estimate "
+            f"API on http://{args.host}:{port} ({api_processes} API process(es); "
+            "Ctrl-C to stop); try:"
+        )
+        _say(
+            f"  curl -s -X POST http://{args.host}:{port}/v1/estimate "
             "-H 'content-type: application/json' -d @examples/scene.json"
         )
-        uvicorn.Server(
-            uvicorn.Config(
-                app,
-                host=args.host,
-                port=args.port,
-                log_level="info",
-                access_log=False,
-                timeout_keep_alive=KEEP_ALIVE_S,
-            )
-        ).run()
+        if api_processes == 1:
+            config = _uvicorn_config(args, create_app(settings), 1)
+            uvicorn.Server(config).run(sockets=[sock])  # type: ignore[arg-type]
+        else:
+            from uvicorn.supervisors import Multiprocess
+
+            config = _uvicorn_config(args, "service.app:create_app", api_processes)
+            Multiprocess(config, sockets=[sock]).run()  # type: ignore[arg-type]
     except RedisStartError as exc:
         print(f"ers serve: error: {exc}", file=sys.stderr)
         return 2
@@ -205,6 +288,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         _say("interrupted")
     finally:
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        sock.close()
         if workers is not None:
             _say("stopping workers")
             _stop_workers(workers)

@@ -1,10 +1,12 @@
 """The active estimator of one API process, reloaded when the store's ACTIVE pointer moves.
 
 ``current()`` is called on the request path. At most every ``check_interval_s`` it reads
-``store.active_token()`` (one small file read); when the token changed, one request
-thread loads the new version while the others keep serving the old one. A version that
-fails to load (IntegrityError, ...) is logged and the old model keeps serving; the
-failed token is remembered, so it is not retried on every request.
+``store.active_token()`` (one small file read); when the token changed, a background
+thread loads and warms the new version while every request keeps being served by the old
+one, and the swap is one reference assignment: no request waits for a load. (The very
+first model, with nothing to serve yet, is loaded in the calling thread.) A version that
+fails to load (IntegrityError, an old artifact format, ...) is logged and the old model
+keeps serving; the failed token is remembered, so it is not retried on every request.
 """
 
 from __future__ import annotations
@@ -42,20 +44,27 @@ class ModelHolder:
         self._model: LoadedModel | None = None
         self._token: Token | None = None  # token of the last load attempt
         self._checked_at = float("-inf")  # monotonic s
-        self._lock = threading.Lock()
+        self._lock = threading.Lock()  # held while checking the token or loading
+        self._loader: threading.Thread | None = None
         self.last_error: str | None = None
 
     @property
     def loaded(self) -> LoadedModel | None:
         return self._model
 
-    def refresh(self, *, force: bool = False) -> None:
-        """Reload if the active version changed (and the interval has passed, or force)."""
+    def refresh(self, *, force: bool = False, wait: bool | None = None) -> None:
+        """Reload if the active version changed (and the interval has passed, or force).
+
+        ``wait``: load in the calling thread (default: only when nothing is loaded yet, or
+        with ``force``); otherwise the load runs in a background thread and this returns
+        at once.
+        """
         now = time.monotonic()
         if not force and now - self._checked_at < self.check_interval_s:
             return
         if not self._lock.acquire(blocking=force):
             return  # another thread is checking or loading; serve what we have
+        background = False
         try:
             self._checked_at = now
             try:
@@ -69,9 +78,35 @@ class ModelHolder:
                 self._token = token
                 self.last_error = None
                 return
+            blocking = (force or self._model is None) if wait is None else wait
+            if blocking:
+                self._load(token)
+                return
+            background = True
+            self._loader = threading.Thread(
+                target=self._load_then_release,
+                args=(token,),
+                name="ers-model-loader",
+                daemon=True,
+            )
+            self._loader.start()
+        finally:
+            if not background:
+                self._lock.release()
+
+    def _load_then_release(self, token: Token) -> None:
+        try:
             self._load(token)
         finally:
             self._lock.release()
+
+    def wait_loaded(self, timeout_s: float) -> bool:
+        """Wait for a background load to finish (tests, shutdown); True if none runs."""
+        loader = self._loader
+        if loader is not None:
+            loader.join(timeout_s)
+            return not loader.is_alive()
+        return True
 
     def _load(self, token: Token) -> None:
         t0 = time.perf_counter()

@@ -21,6 +21,7 @@ ALLOWED: dict[str, set[str]] = {
     "estimate": {"scene", "robot", "exact"},
     "learn": {"scene", "robot", "exact", "estimate", "plot"},
     "plot": {"scene"},
+    "heatmap": {"scene"},
 }
 OURS_OUTSIDE_ERS = {"service", "worker", "model_store", "ers_cli", "bench"}
 
@@ -63,6 +64,53 @@ def test_a_layer_imports_only_the_layers_below_it(room: str) -> None:
             if other and other not in {room, "errors", "fileio"} and other not in ALLOWED[room]:
                 bad.append(f"{f.relative_to(REPO)} imports {mod}")
     assert not bad, "\n".join(bad)
+
+
+def _module_name(path: Path) -> str:
+    rel = path.relative_to(REPO).with_suffix("")
+    parts = list(rel.parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def test_no_import_cycles_among_our_modules() -> None:
+    """Imports (lazy ones too) of ers, service, worker and model_store form no cycle."""
+    files = [
+        f
+        for pkg in ("ers", "service", "worker", "model_store", "ers_cli")
+        for f in sorted((REPO / pkg).rglob("*.py"))
+    ]
+    mods = {_module_name(f): f for f in files}
+    graph: dict[str, set[str]] = {}
+    for name, f in mods.items():
+        deps = set()
+        for node in ast.walk(ast.parse(f.read_text())):  # lazy imports count too
+            found: list[str] = []
+            if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                found = [node.module] + [f"{node.module}.{a.name}" for a in node.names]
+            elif isinstance(node, ast.Import):
+                found = [a.name for a in node.names]
+            deps.update(m for m in found if m in mods and m != name)
+        graph[name] = deps
+    state: dict[str, int] = {}
+    cycles: list[str] = []
+
+    def visit(n: str, stack: list[str]) -> None:
+        state[n] = 1
+        for d in sorted(graph[n]):
+            if state.get(d) == 1:
+                cycles.append(" -> ".join([*stack[stack.index(d) :], d]))
+            elif d not in state:
+                visit(d, [*stack, d])
+        state[n] = 2
+
+    for n in sorted(graph):
+        if n not in state:
+            visit(n, [n])
+    # a package importing its own submodules in __init__ is not a cycle of concern
+    real = [c for c in cycles if not all(p.startswith(c.split(" -> ")[0]) for p in c.split(" -> "))]
+    assert not real, real
 
 
 def test_no_module_imports_another_modules_private_names() -> None:

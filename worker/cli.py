@@ -1,6 +1,6 @@
 """``ers worker`` / ``ers-worker``: start N RQ workers on one machine.
 
-    ers-worker [--processes N] [--redis-url URL] [--queue NAME] [--burst]
+    ers-worker [--processes N] [--redis-url URL] [--queue NAME] [--burst] [--nice N]
 
 Each worker is its own process (RQ's default Worker, which forks once per job, so the
 PyBullet client of a job is made in that job's process). The parent restarts a worker
@@ -135,6 +135,13 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"queue to work on (repeatable; default {DEFAULT_QUEUE!r} or $ERS_QUEUE_NAME)",
     )
     parser.add_argument("--burst", action="store_true", help="stop when the queues are empty")
+    parser.add_argument(
+        "--nice",
+        type=int,
+        default=0,
+        help="lower the workers' CPU priority by N (0..19; ers serve uses 10, so the API "
+        "on the same cores answers first)",
+    )
     return parser
 
 
@@ -152,7 +159,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not 1 <= processes <= 256:
         print(f"ers worker: error: --processes must be 1..256, got {processes}", file=sys.stderr)
         return 2
+    if not 0 <= args.nice <= 19:
+        print(f"ers worker: error: --nice must be 0..19, got {args.nice}", file=sys.stderr)
+        return 2
     queues = args.queue or [os.environ.get("ERS_QUEUE_NAME", DEFAULT_QUEUE)]
+    if args.nice:
+        os.nice(args.nice)  # inherited by every worker, job and labelling process
     from redis import Redis
     from redis.exceptions import RedisError
 

@@ -23,7 +23,7 @@ from redis import Redis
 
 from model_store import ModelStore
 from tests.reliability.conftest import start_supervisor, stop, tree_digest, worker_pids
-from tests.service.conftest import ESTIMATE_SCENE, REPO, admin
+from tests.service.conftest import ESTIMATE_SCENE, REPO, admin, served_version
 
 pytestmark = pytest.mark.slow
 
@@ -124,6 +124,6 @@ def test_retrain_killed_half_way(api_factory, redis_url, data_dir: Path, dataset
         assert store.active_version() == new != active
         for version in [*versions, new]:
             store.verify(version)
-        assert api.post("/v1/estimate", json=ESTIMATE_SCENE).json()["model_version"] == new
+        assert served_version(api, new, ESTIMATE_SCENE) == new
     finally:
         stop(sup)

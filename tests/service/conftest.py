@@ -150,3 +150,20 @@ def start_workers(redis_url: str, n: int = 2) -> list[subprocess.Popen[bytes]]:
 
 def admin() -> dict[str, str]:
     return {"X-Admin-Token": ADMIN_TOKEN}
+
+
+def served_version(api: Any, version: str, scene: dict[str, Any], timeout_s: float = 30.0) -> str:
+    """Estimate until ``version`` answers (the API swaps models in the background, so the
+    old one may answer a few more requests first); every answer must be a 200."""
+    import time
+
+    deadline = time.monotonic() + timeout_s
+    got = ""
+    while time.monotonic() < deadline:
+        r = api.post("/v1/estimate", json=scene)
+        assert r.status_code == 200, r.text
+        got = r.json()["model_version"]
+        if got == version:
+            break
+        time.sleep(0.02)
+    return got

@@ -12,7 +12,7 @@ from fastapi.testclient import TestClient
 
 from model_store import ModelStore
 from service.app import create_app
-from tests.service.conftest import ESTIMATE_SCENE, admin, make_settings
+from tests.service.conftest import ESTIMATE_SCENE, admin, make_settings, served_version
 
 
 def client(data_dir: Path, datasets_dir: Path, **overrides: Any) -> TestClient:
@@ -173,9 +173,10 @@ def test_models_list_activate_rollback_and_hot_reload(api: TestClient, data_dir:
     first = store.active_version()
     assert api.post("/v1/estimate", json=scene()).json()["model_version"] == first
     second = _publish_copy(store)
-    # Another process activates: this API picks it up without restart.
+    # Another process activates: this API picks it up without restart, loading the new
+    # version in the background while the old one keeps answering.
     store.activate(second)
-    assert api.post("/v1/estimate", json=scene()).json()["model_version"] == second
+    assert served_version(api, second, scene()) == second
     listed = api.get("/v1/models").json()
     assert listed["active"] == second
     assert {m["version"] for m in listed["models"]} == {first, second}

@@ -22,6 +22,7 @@ from tests.service.conftest import (
     admin,
     make_settings,
     run_workers,
+    served_version,
     start_workers,
 )
 
@@ -142,9 +143,7 @@ def test_retrain_activates_a_new_model_that_estimates_report(
     manifest = api.get("/v1/models/active").json()
     assert manifest["version"] == version
     assert manifest["fields"]["n_estimators"] == 10
-    r = api.post("/v1/estimate", json=ESTIMATE_SCENE)
-    assert r.status_code == 200
-    assert r.json()["model_version"] == version
+    assert served_version(api, version, ESTIMATE_SCENE) == version
     assert api.get("/readyz").status_code == 200
 
     # A second retrain (same data, same seed) is not worse, so it is activated too.
@@ -152,10 +151,8 @@ def test_retrain_activates_a_new_model_that_estimates_report(
     run_workers(redis_url, n=1)
     job = api.get(f"/v1/jobs/{job_id}").json()
     assert job["status"] == "finished" and job["result"]["activated"] is True, job
-    assert (
-        api.post("/v1/estimate", json=ESTIMATE_SCENE).json()["model_version"]
-        == (job["result"]["version"])
-    )
+    new = job["result"]["version"]
+    assert served_version(api, new, ESTIMATE_SCENE) == new
 
 
 def test_retrain_failure_is_reported(tmp_path: Path, redis_url: str):
