@@ -167,6 +167,9 @@ def main() -> int:
     parser.add_argument("--duration-s", type=float, default=60.0)
     parser.add_argument("--clients", type=int, default=50)
     parser.add_argument("--data-dir", type=Path, default=None, help="default: a temp dir")
+    parser.add_argument(
+        "--api-processes", type=int, default=None, help="passed to ers serve (default: its own)"
+    )
     args = parser.parse_args()
     tmp = None if args.data_dir else Path(tempfile.mkdtemp(prefix="ers-load-"))
     data = args.data_dir or (tmp / "data")  # type: ignore[operator]
@@ -179,8 +182,11 @@ def main() -> int:
     env.setdefault("ERS_CACHE_DIR", str(REPO / ".cache" / "ers"))
     data.mkdir(parents=True, exist_ok=True)
     log = open(data / "serve.log", "wb")  # noqa: SIM115 - closed below
+    cmd = [sys.executable, "-m", "service.cli", "--port", str(port), "--processes", "1"]
+    if args.api_processes is not None:
+        cmd += ["--api-processes", str(args.api_processes)]
     proc = subprocess.Popen(
-        [sys.executable, "-m", "service.cli", "--port", str(port), "--processes", "1"],
+        cmd,
         cwd=REPO,
         env=env,
         stdout=log,
@@ -191,8 +197,18 @@ def main() -> int:
         wait_ready(url, proc)
         print(f"ers serve ready on {url} after {time.monotonic() - t0:.1f} s (log: {log.name})")
         print(f"{args.clients} clients, 20 x 20 grid, {args.duration_s:.0f} s per phase")
-        asyncio.run(load_phase(url, args.clients, args.duration_s, None))
+        steady = asyncio.run(load_phase(url, args.clients, args.duration_s, None))
         during = asyncio.run(load_phase(url, args.clients, args.duration_s, token))
+        if steady.latencies_s and during.latencies_s:
+            p99 = [
+                statistics.quantiles(t.latencies_s, n=100, method="inclusive")[98]
+                for t in (steady, during)
+            ]
+            print(
+                f"\nretrain + activations vs steady: p99 {p99[1] * 1e3:.1f} / "
+                f"{p99[0] * 1e3:.1f} ms = {p99[1] / p99[0]:.2f}x (target <= 2x), slowest "
+                f"request {max(during.latencies_s) * 1e3:.0f} ms (target < 1000 ms)"
+            )
         if sum(during.errors.values()):
             print("\nFAIL: errors during retrain and activation")
             return 1

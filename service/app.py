@@ -19,6 +19,7 @@ from service.metrics import ServiceMetrics
 from service.middleware import BodyLimitMiddleware, MetricsMiddleware
 from service.model_holder import ModelHolder
 from service.queue import JobQueue
+from service.response_cache import ResponseCache
 from service.routes import router
 from service.settings import Settings
 from service.state import ServiceState
@@ -59,6 +60,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         metrics=metrics,
         redis=redis,
         jobs=jobs,
+        responses=ResponseCache(
+            settings.estimate_cache_entries, settings.estimate_cache_mib * 1024 * 1024
+        ),
     )
 
     @asynccontextmanager

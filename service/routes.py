@@ -145,7 +145,17 @@ router = APIRouter(responses=COMMON_ERRORS)
     dependencies=[JsonBody],
     response_model=EstimateResponse,
     responses={
-        200: {"content": {PNG: {}}, "description": "JSON estimate, or a PNG heatmap"},
+        200: {
+            "content": {PNG: {}},
+            "description": "JSON estimate, or a PNG heatmap",
+            "headers": {
+                "X-ERS-Cache": {
+                    "description": "`hit` when the same request was answered before by "
+                    "this API process with the same model (the answer is reused)",
+                    "schema": {"type": "string", "enum": ["hit", "miss"]},
+                }
+            },
+        },
         **JSON_BODY_ERRORS,
         422: _err("invalid scene; `errors` names each field"),
         503: _err("no active model"),
@@ -158,6 +168,12 @@ def estimate(
     accept: Annotated[str | None, Header()] = None,
 ) -> Response:
     model = state.models.current()
+    png = wants_png(accept)
+    media = PNG if png else JSON
+    key = state.responses.key(model.manifest.version, media, body.model_dump_json())
+    cached = state.responses.get(key)
+    if cached is not None:
+        return Response(cached, media_type=media, headers={"X-ERS-Cache": "hit"})
     scene = body.to_scene()
     doc = estimate_document(
         model.estimator,
@@ -166,12 +182,13 @@ def estimate(
         current_xy=body.current_position,
         model_version=model.manifest.version,
     )
-    if wants_png(accept):
+    if png:
         title = f"Estimated ERS (model {model.manifest.version})"
-        png = render_png(doc, title=title, scene=scene)
-        return Response(png, media_type=PNG)
-    text = json.dumps(doc, separators=(",", ":"), allow_nan=False)
-    return Response(text, media_type=JSON)
+        out = render_png(doc, title=title, scene=scene)
+    else:
+        out = json.dumps(doc, separators=(",", ":"), allow_nan=False).encode()
+    state.responses.put(key, out)
+    return Response(out, media_type=media, headers={"X-ERS-Cache": "miss"})
 
 
 # --- labels -----------------------------------------------------------------------------

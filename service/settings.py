@@ -46,6 +46,9 @@ class Settings(BaseSettings):
         Value expected in the ``X-Admin-Token`` header; None disables the admin routes.
     datasets_dir:
         Committed datasets: ``train/``, ``eval/`` and ``empty/scene-0000.json``.
+    estimate_cache_entries, estimate_cache_mib:
+        Estimate answers kept per API process for repeated identical requests (0: off),
+        and the most memory they may take (MiB). See :mod:`service.response_cache`.
     """
 
     model_config = SettingsConfigDict(env_prefix="ERS_", extra="ignore")
@@ -65,6 +68,8 @@ class Settings(BaseSettings):
         DEFAULT_MODEL_CHECK_INTERVAL_S
     )
     retrain_trees: Annotated[int, Field(ge=1, le=2000)] = DEFAULT_RETRAIN_TREES
+    estimate_cache_entries: Annotated[int, Field(ge=0, le=100_000)] = 256
+    estimate_cache_mib: Annotated[int, Field(ge=1, le=4096)] = 64
 
     @field_validator("admin_token")
     @classmethod

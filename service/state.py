@@ -15,6 +15,7 @@ from model_store.labels import LabelStore
 from service.metrics import ServiceMetrics
 from service.model_holder import ModelHolder
 from service.queue import JobQueue
+from service.response_cache import ResponseCache
 from service.settings import Settings
 
 
@@ -29,3 +30,4 @@ class ServiceState:
     metrics: ServiceMetrics
     redis: Redis | None
     jobs: JobQueue | None
+    responses: ResponseCache

@@ -378,3 +378,35 @@ def test_serving_estimates_needs_neither_pybullet_nor_worker(data_dir: Path, dat
         [sys.executable, "-W", "ignore", "-c", code], capture_output=True, text=True, check=True
     )
     assert json.loads(out.stdout.strip().splitlines()[-1]) == []
+
+
+def test_repeated_estimates_are_answered_from_the_cache(api: TestClient):
+    body = scene()
+    first = api.post("/v1/estimate", json=body)
+    again = api.post(
+        "/v1/estimate",
+        content=json.dumps(body, indent=3).encode(),
+        headers={"content-type": "application/json"},
+    )
+    assert first.headers["X-ERS-Cache"] == "miss"
+    assert again.headers["X-ERS-Cache"] == "hit"  # same scene, other whitespace
+    assert again.content == first.content
+    other = api.post("/v1/estimate", json={**body, "top_k": 2})
+    assert other.headers["X-ERS-Cache"] == "miss" and len(other.json()["candidates"]) == 2
+    png = api.post("/v1/estimate", json=body, headers={"accept": "image/png"})
+    assert png.headers["X-ERS-Cache"] == "miss" and png.content.startswith(b"\x89PNG")
+
+
+def test_the_response_cache_is_bounded() -> None:
+    from service.response_cache import ResponseCache
+
+    cache = ResponseCache(max_entries=3, max_bytes=400)
+    keys = [cache.key("v1", "application/json", str(i)) for i in range(5)]
+    for k in keys:
+        cache.put(k, b"x" * 90)
+    assert len(cache) == 3 and cache.get(keys[0]) is None and cache.get(keys[4]) is not None
+    cache.put(keys[0], b"y" * 200)  # over a quarter of the bytes: not kept
+    assert cache.get(keys[0]) is None
+    off = ResponseCache(max_entries=0, max_bytes=400)
+    off.put(keys[1], b"z")
+    assert off.get(keys[1]) is None

@@ -1,0 +1,56 @@
+"""A small LRU of estimate responses, per API process.
+
+An estimate is a pure function of (model version, scene, top_k, current position, media
+type), and a wheelchair controller re-posts the same scene many times a second while
+nothing moves. Answers are kept by a digest of the validated request's canonical JSON
+(so whitespace or key order do not matter) together with the model version; a new
+model means new keys, so a stale answer is never served. Bounded by entries and bytes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import threading
+from collections import OrderedDict
+
+
+class ResponseCache:
+    def __init__(self, max_entries: int, max_bytes: int) -> None:
+        self.max_entries = max_entries
+        self.max_bytes = max_bytes
+        self._items: OrderedDict[bytes, bytes] = OrderedDict()
+        self._bytes = 0
+        self._lock = threading.Lock()
+
+    @staticmethod
+    def key(model_version: str, media_type: str, canonical_request: str) -> bytes:
+        h = hashlib.blake2b(digest_size=20)
+        for part in (model_version, media_type, canonical_request):
+            h.update(part.encode())
+            h.update(b"\0")
+        return h.digest()
+
+    def get(self, key: bytes) -> bytes | None:
+        if self.max_entries == 0:
+            return None
+        with self._lock:
+            value = self._items.get(key)
+            if value is not None:
+                self._items.move_to_end(key)
+            return value
+
+    def put(self, key: bytes, value: bytes) -> None:
+        if self.max_entries == 0 or len(value) > self.max_bytes // 4:
+            return  # off, or one answer would crowd out the rest
+        with self._lock:
+            old = self._items.pop(key, None)
+            if old is not None:
+                self._bytes -= len(old)
+            self._items[key] = value
+            self._bytes += len(value)
+            while len(self._items) > self.max_entries or self._bytes > self.max_bytes:
+                _, dropped = self._items.popitem(last=False)
+                self._bytes -= len(dropped)
+
+    def __len__(self) -> int:
+        return len(self._items)
