@@ -1,6 +1,7 @@
 """Load benchmark of the service over loopback (run by hand; prints figures, no test).
 
     .venv/bin/python bench/load.py [--duration-s 60] [--clients 50] [--data-dir DIR]
+                                   [--api-processes N] [--scenes N]
 
 1. Starts ``ers serve`` (``python -m service.cli``, 1 worker, its own Redis) on a free
    loopback port with a temporary ``ERS_DATA_DIR`` and a generated admin token; with an
@@ -28,6 +29,7 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
 
 import argparse  # noqa: E402
 import asyncio  # noqa: E402
+import json  # noqa: E402
 import os  # noqa: E402
 import secrets  # noqa: E402
 import shutil  # noqa: E402
@@ -76,7 +78,15 @@ class Tally:
         for v in self.versions:
             if not runs or runs[-1] != v:
                 runs.append(v)
-        print(f"  model versions served, in order: {' -> '.join(runs) or 'none'}")
+        if len(runs) <= 6:
+            print(f"  model versions served, in order: {' -> '.join(runs) or 'none'}")
+        else:  # several API processes swap models each on its own check
+            counts = Counter(self.versions)
+            print(
+                f"  model versions served: {dict(counts)}; {len(runs) - 1} switches between "
+                "consecutive answers (API processes swap independently, each within its "
+                "model check interval)"
+            )
 
 
 def free_port() -> int:
@@ -85,20 +95,87 @@ def free_port() -> int:
         return int(sock.getsockname()[1])
 
 
-async def client_loop(client: httpx.AsyncClient, url: str, stop_at: list[float], tally: Tally):
-    while time.monotonic() < stop_at[0]:
-        t0 = time.perf_counter()
+class RawClient:
+    """A minimal keep-alive HTTP/1.1 client on asyncio streams, for the load only.
+
+    httpx spends about 6 ms of CPU per request at 50 connections: on 2 cores the load
+    generator, not the service, would be measured. This one parses just the status line,
+    Content-Length and the model version, about 50 us a request.
+    """
+
+    def __init__(self, host: str, port: int) -> None:
+        self.host, self.port = host, port
+        self.reader: asyncio.StreamReader | None = None
+        self.writer: asyncio.StreamWriter | None = None
+
+    async def _connect(self) -> None:
+        self.reader, self.writer = await asyncio.open_connection(self.host, self.port)
+        sock = self.writer.get_extra_info("socket")
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+
+    def close(self) -> None:
+        if self.writer is not None:
+            self.writer.close()
+        self.reader = self.writer = None
+
+    async def request(self, raw: bytes) -> tuple[int, bytes]:
+        if self.writer is None:
+            await self._connect()
+        assert self.reader is not None and self.writer is not None
         try:
-            r = await client.post(f"{url}/v1/estimate", json=SCENE)
-        except httpx.HTTPError as exc:
-            tally.errors[type(exc).__name__] += 1
-            continue
-        dt = time.perf_counter() - t0
-        if r.status_code == 200:
-            tally.latencies_s.append(dt)
-            tally.versions.append(r.json()["model_version"])
-        else:
-            tally.errors[f"HTTP {r.status_code}"] += 1
+            async with asyncio.timeout(REQUEST_TIMEOUT_S):
+                self.writer.write(raw)
+                head = await self.reader.readuntil(b"\r\n\r\n")
+                status = int(head[9:12])
+                lower = head.lower()
+                i = lower.find(b"content-length:")
+                n = int(lower[i + 15 : lower.find(b"\r\n", i)]) if i >= 0 else 0
+                body = await self.reader.readexactly(n)
+        except BaseException:
+            self.close()
+            raise
+        if b"connection: close" in lower:
+            self.close()
+        return status, body
+
+
+def estimate_request(host: str, port: int, scene: dict[str, Any]) -> bytes:
+    body = json.dumps(scene).encode()
+    return (
+        f"POST /v1/estimate HTTP/1.1\r\nHost: {host}:{port}\r\n"
+        f"Content-Type: application/json\r\nContent-Length: {len(body)}\r\n\r\n"
+    ).encode() + body
+
+
+def model_version(body: bytes) -> str:
+    i = body.find(b'"model_version":"')
+    return body[i + 17 : body.find(b'"', i + 17)].decode() if i >= 0 else "?"
+
+
+async def client_loop(
+    url: str, requests: list[bytes], offset: int, stop_at: list[float], tally: Tally
+) -> None:
+    host, port = url.removeprefix("http://").split(":")
+    client = RawClient(host, int(port))
+    k = offset
+    try:
+        while time.monotonic() < stop_at[0]:
+            raw = requests[k % len(requests)]
+            k += 1
+            t0 = time.perf_counter()
+            try:
+                status, body = await client.request(raw)
+            except (OSError, asyncio.IncompleteReadError, TimeoutError, ValueError) as exc:
+                tally.errors[type(exc).__name__] += 1
+                continue
+            dt = time.perf_counter() - t0
+            if status == 200:
+                tally.latencies_s.append(dt)
+                tally.versions.append(model_version(body))
+            else:
+                tally.errors[f"HTTP {status}"] += 1
+    finally:
+        client.close()
 
 
 async def admin_actions(url: str, token: str, stop_at: list[float], duration_s: float) -> None:
@@ -131,21 +208,30 @@ async def admin_actions(url: str, token: str, stop_at: list[float], duration_s: 
         stop_at[0] = min(hard_stop, max(time.monotonic(), phase_end))
 
 
-async def load_phase(url: str, clients: int, duration_s: float, token: str | None) -> Tally:
+async def load_phase(
+    url: str, clients: int, duration_s: float, token: str | None, requests: list[bytes]
+) -> Tally:
     tally = Tally()
     stop_at = [time.monotonic() + duration_s]  # a list: admin_actions may move it
-    limits = httpx.Limits(max_connections=clients, max_keepalive_connections=clients)
     t0 = time.monotonic()
-    async with httpx.AsyncClient(timeout=REQUEST_TIMEOUT_S, limits=limits) as client:
-        tasks = [client_loop(client, url, stop_at, tally) for _ in range(clients)]
-        if token is not None:
-            tasks.append(admin_actions(url, token, stop_at, duration_s))
-        await asyncio.gather(*tasks)
+    step = max(1, len(requests) // clients)
+    tasks = [client_loop(url, requests, i * step, stop_at, tally) for i in range(clients)]
+    if token is not None:
+        tasks.append(admin_actions(url, token, stop_at, duration_s))
+    await asyncio.gather(*tasks)
     tally.report(
         "estimate load" + (" during retrain + activation" if token else ""),
         time.monotonic() - t0,
     )
     return tally
+
+
+def scene_requests(port: int, n: int) -> list[bytes]:
+    """Request bytes of the example scene, then random scenes (1-9 obstacles)."""
+    from ers.scene.generator import random_scene
+
+    scenes = [SCENE] + [random_scene(1 + i % 9, 70_000 + i).to_json_dict() for i in range(n - 1)]
+    return [estimate_request("127.0.0.1", port, s) for s in scenes]
 
 
 def wait_ready(url: str, proc: subprocess.Popen[bytes]) -> None:
@@ -169,6 +255,14 @@ def main() -> int:
     parser.add_argument("--data-dir", type=Path, default=None, help="default: a temp dir")
     parser.add_argument(
         "--api-processes", type=int, default=None, help="passed to ers serve (default: its own)"
+    )
+    parser.add_argument(
+        "--scenes",
+        type=int,
+        default=1,
+        help="distinct scenes the clients cycle through (1: the example scene, answered "
+        "from the service's response cache after the first request; more than the cache "
+        "holds, e.g. 2000: every request is computed)",
     )
     args = parser.parse_args()
     tmp = None if args.data_dir else Path(tempfile.mkdtemp(prefix="ers-load-"))
@@ -196,9 +290,13 @@ def main() -> int:
         t0 = time.monotonic()
         wait_ready(url, proc)
         print(f"ers serve ready on {url} after {time.monotonic() - t0:.1f} s (log: {log.name})")
-        print(f"{args.clients} clients, 20 x 20 grid, {args.duration_s:.0f} s per phase")
-        steady = asyncio.run(load_phase(url, args.clients, args.duration_s, None))
-        during = asyncio.run(load_phase(url, args.clients, args.duration_s, token))
+        requests = scene_requests(port, args.scenes)
+        print(
+            f"{args.clients} clients, 20 x 20 grid, {args.scenes} distinct scene(s), "
+            f"{args.duration_s:.0f} s per phase"
+        )
+        steady = asyncio.run(load_phase(url, args.clients, args.duration_s, None, requests))
+        during = asyncio.run(load_phase(url, args.clients, args.duration_s, token, requests))
         if steady.latencies_s and during.latencies_s:
             p99 = [
                 statistics.quantiles(t.latencies_s, n=100, method="inclusive")[98]
