@@ -105,28 +105,38 @@ def _pct(values: list[float], q: float) -> float:
 
 def bench_estimate(url: str, n_requests: int) -> None:
     print(f"\nPOST /v1/estimate, one client, keep-alive, {n_requests} requests after warm-up")
-    print(f"{'grid':>9} {'format':>6} {'p50 ms':>8} {'p99 ms':>8} {'max ms':>8} {'server ms':>9}")
+    print(
+        "computed: every request differs (current_position moves 1 mm), so each is "
+        "estimated; repeated: the same request, answered from the response cache"
+    )
+    print(
+        f"{'grid':>9} {'format':>6} {'requests':>9} {'p50 ms':>8} {'p99 ms':>8} {'max ms':>8} "
+        f"{'server ms':>9}"
+    )
     with httpx.Client(base_url=url, timeout=60) as client:
         for n in (20, 100):
-            body = dict(SCENE, grid={"nx": n, "ny": n})
             for fmt, accept in (("json", "application/json"), ("png", "image/png")):
-                count = n_requests if fmt == "json" else max(20, n_requests // 4)
-                times: list[float] = []
-                server: list[float] = []
-                for i in range(count + 10):
-                    t0 = time.perf_counter()
-                    r = client.post("/v1/estimate", json=body, headers={"Accept": accept})
-                    dt = 1e3 * (time.perf_counter() - t0)
-                    r.raise_for_status()
-                    if i >= 10:
-                        times.append(dt)
-                        if fmt == "json":
-                            server.append(float(r.json()["elapsed_ms"]))
-                srv = f"{statistics.median(server):9.1f}" if server else f"{'-':>9}"
-                print(
-                    f"{n:>4} x{n:<4}{fmt:>6} {_pct(times, 0.5):8.1f} {_pct(times, 0.99):8.1f} "
-                    f"{max(times):8.1f} {srv}"
-                )
+                for kind in ("computed", "repeated"):
+                    count = n_requests if fmt == "json" else max(20, n_requests // 4)
+                    times: list[float] = []
+                    server: list[float] = []
+                    for i in range(count + 10):
+                        body = dict(SCENE, grid={"nx": n, "ny": n})
+                        if kind == "computed":
+                            body["current_position"] = [0.0, -0.5 + 0.001 * i]
+                        t0 = time.perf_counter()
+                        r = client.post("/v1/estimate", json=body, headers={"Accept": accept})
+                        dt = 1e3 * (time.perf_counter() - t0)
+                        r.raise_for_status()
+                        if i >= 10:
+                            times.append(dt)
+                            if fmt == "json" and kind == "computed":
+                                server.append(float(r.json()["elapsed_ms"]))
+                    srv = f"{statistics.median(server):9.1f}" if server else f"{'-':>9}"
+                    print(
+                        f"{n:>4} x{n:<4}{fmt:>6} {kind:>9} {_pct(times, 0.5):8.1f} "
+                        f"{_pct(times, 0.99):8.1f} {max(times):8.1f} {srv}"
+                    )
 
 
 def label_once(url: str) -> float:
