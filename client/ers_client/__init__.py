@@ -1,0 +1,64 @@
+"""Typed Python client of the ERS placement service, for controller software.
+
+Only httpx and pydantic are needed (numpy optionally, for ``Estimate.to_numpy``); it never
+imports the service, PyBullet, OMPL or scikit-learn. Connection errors, 429 and 503 are
+retried with exponential backoff (honouring ``Retry-After``, capped in total time); every
+HTTP error becomes one exception class carrying the API's problem details.
+"""
+
+from ers_client._core import RetryPolicy
+from ers_client.client import AsyncErsClient, ErsClient
+from ers_client.errors import (
+    Conflict,
+    ErsApiError,
+    ErsClientError,
+    ErsConnectionError,
+    ErsTimeout,
+    Forbidden,
+    InvalidRequest,
+    NotFound,
+    RateLimited,
+    ServerError,
+    Unauthorized,
+    Unavailable,
+)
+from ers_client.models import (
+    BestPose,
+    Candidate,
+    Estimate,
+    Health,
+    Job,
+    Label,
+    LabelSummary,
+    ModelInfo,
+    ModelList,
+    Progress,
+)
+
+__all__ = [
+    "AsyncErsClient",
+    "BestPose",
+    "Candidate",
+    "Conflict",
+    "ErsApiError",
+    "ErsClient",
+    "ErsClientError",
+    "ErsConnectionError",
+    "ErsTimeout",
+    "Estimate",
+    "Forbidden",
+    "Health",
+    "InvalidRequest",
+    "Job",
+    "Label",
+    "LabelSummary",
+    "ModelInfo",
+    "ModelList",
+    "NotFound",
+    "Progress",
+    "RateLimited",
+    "RetryPolicy",
+    "ServerError",
+    "Unauthorized",
+    "Unavailable",
+]

@@ -1,0 +1,121 @@
+"""Typed answers of the ERS service (mirrors ``openapi/openapi.json``; a test checks it).
+
+Units: metres for positions, ERS in [0, 1]. Unknown fields sent by a newer service are
+kept, not refused, so an older client keeps working.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="allow", frozen=True)
+
+
+class BestPose(_Model):
+    x: float  # m
+    y: float  # m
+    ers: float
+
+
+class Candidate(_Model):
+    x: float  # m
+    y: float  # m
+    ers: float
+    std: float
+    score: float
+    row: int
+    col: int
+
+
+class Estimate(_Model):
+    """The estimated ERS grid: ``ers[row][col]`` is the cell at ``(x[col], y[row])``."""
+
+    x: list[float]
+    y: list[float]
+    ers: list[list[float]]
+    std: list[list[float]]
+    best: BestPose | None
+    candidates: list[Candidate]
+    model_version: str | None
+    elapsed_ms: float
+    warnings: list[str]
+
+    def to_numpy(self) -> dict[str, Any]:
+        """``x``, ``y``, ``ers`` and ``std`` as numpy arrays (needs numpy installed)."""
+        try:
+            import numpy as np
+        except ImportError as exc:  # pragma: no cover - depends on the environment
+            raise ImportError("to_numpy needs numpy: pip install 'ers-client[numpy]'") from exc
+        return {
+            "x": np.asarray(self.x),
+            "y": np.asarray(self.y),
+            "ers": np.asarray(self.ers),
+            "std": np.asarray(self.std),
+        }
+
+
+class Progress(_Model):
+    cells_done: int
+    cells_total: int
+    fraction: float
+
+
+class Label(_Model):
+    """An exact labelling job; ``result`` is the label document once ``finished``."""
+
+    id: str
+    status: str  # queued, started, finished, failed
+    progress: Progress | None = None
+    created: str | None = None
+    error: str | None = None
+    result: dict[str, Any] | None = None
+
+    @property
+    def done(self) -> bool:
+        return self.status in ("finished", "failed")
+
+
+class LabelSummary(_Model):
+    id: str
+    obstacle_count: int
+    created: str
+
+
+class Job(_Model):
+    id: str
+    status: str
+    function: str | None = None
+    enqueued_at: str | None = None
+    started_at: str | None = None
+    ended_at: str | None = None
+    progress: str | None = None
+    result: Any = None
+    error: str | None = None
+
+    @property
+    def done(self) -> bool:
+        return self.status in ("finished", "failed", "stopped", "canceled")
+
+
+class ModelInfo(_Model):
+    version: str
+    arm: str
+    created: str
+    sha256: str
+    size_bytes: int
+    active: bool
+    fields: dict[str, Any]
+
+
+class ModelList(_Model):
+    active: str | None
+    models: list[ModelInfo]
+
+
+class Health(_Model):
+    status: str
+    checks: dict[str, str] = {}
