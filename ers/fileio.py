@@ -23,11 +23,33 @@ def fsync_dir(directory: Path) -> None:
         os.close(fd)
 
 
+def umasked(mode: int) -> int:
+    """``mode`` with the process's umask applied (as ``open`` would): ``ers serve`` sets
+    umask 077, so what it writes is 0600; a shell's usual 022 gives 0644."""
+    return mode & ~_umask()
+
+
+def _umask() -> int:
+    # Read, not set-and-restore: os.umask(0) would briefly open up every file another
+    # thread creates meanwhile.
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o077)  # not Linux: the safe value during the swap
+    os.umask(mask)
+    return mask
+
+
 def atomic_write_bytes(
-    path: Path, data: bytes, *, mode: int = 0o644, tmp_prefix: str | None = None
+    path: Path, data: bytes, *, mode: int = 0o666, tmp_prefix: str | None = None
 ) -> None:
     """Replace ``path`` by ``data``: temporary file beside it (``tmp_prefix`` + random,
-    default ``.<name>.``), fsync, rename, fsync the directory."""
+    default ``.<name>.``), fsync, rename, fsync the directory. The file gets ``mode``
+    minus the umask."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     prefix = f".{path.name}." if tmp_prefix is None else tmp_prefix
@@ -37,7 +59,7 @@ def atomic_write_bytes(
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
-        os.chmod(tmp, mode)
+        os.chmod(tmp, umasked(mode))
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -44,7 +44,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from ers.fileio import atomic_write_bytes, fsync_dir
+from ers.fileio import atomic_write_bytes, fsync_dir, umasked
 from model_store.errors import (
     IntegrityError,
     InvalidArmName,
@@ -580,7 +580,7 @@ def _write_new_file(path: Path, data: bytes, mode: int = _FILE_MODE) -> None:
         view = memoryview(data)
         while view:
             view = view[os.write(fd, view) :]
-        os.fchmod(fd, mode)
+        os.fchmod(fd, umasked(mode))
         os.fsync(fd)
     finally:
         os.close(fd)

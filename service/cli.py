@@ -230,6 +230,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     from service.app import create_app
     from service.embedded_redis import EmbeddedRedis, RedisStartError
 
+    # Everything serve and its children write (models, labels, Redis's AOF, the Redis URL
+    # with its password) is for this user alone: directories 0700, files 0600.
+    os.umask(0o077)
     try:
         sock = bind_socket(args.host, args.port)
     except PortBusy as exc:
@@ -246,8 +249,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             redis_server = EmbeddedRedis(settings.redis_dir).start()
             url = redis_server.url
             url_file = Path(settings.redis_dir) / "url"
-            url_file.write_text(url + "\n")
-            url_file.chmod(0o600)
+            fd = os.open(url_file, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+            with os.fdopen(fd, "w") as fh:  # 0600 from its first byte: it holds a password
+                fh.write(url + "\n")
             _say(
                 f"started redis-server at {redis_server.redacted_url} "
                 f"(full URL with password in {url_file})"

@@ -115,7 +115,11 @@ class JobQueue:
             LABEL_AGGREGATE_FUNC,
             args=(label_id, scene_json, chunk_jobs, keys, str(self.labels.root.resolve())),
             job_id=f"label-{label_id}-aggregate",
-            depends_on=Dependency(jobs=list(chunk_jobs.values()), allow_failure=True),
+            # at the front once its chunks are done: a small label posted after a big one
+            # is merged (and finished) as soon as its own chunks are, not after the big one
+            depends_on=Dependency(
+                jobs=list(chunk_jobs.values()), allow_failure=True, enqueue_at_front=True
+            ),
             job_timeout=s.aggregate_timeout_s,
             retry=Retry(max=CHUNK_RETRIES),
             result_ttl=s.job_result_ttl_s,

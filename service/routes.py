@@ -7,6 +7,7 @@ import json
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, Depends, Header, Request, Response, status
+from fastapi.exceptions import RequestValidationError
 
 from ers.estimate.document import estimate_document
 from ers.heatmap import render_png
@@ -85,8 +86,30 @@ def require_admin(
         raise Forbidden("admin route: the X-Admin-Token header is not the configured token")
 
 
+def require_label_token(
+    state: StateDep,
+    x_label_token: Annotated[
+        str | None, Header(description="the label token, when the service sets one")
+    ] = None,
+) -> None:
+    """``POST /v1/labels`` when ``ERS_LABEL_TOKEN`` is set: 401 missing, 403 wrong."""
+    expected = state.settings.label_token
+    if expected is None:
+        return
+    if not x_label_token:
+        raise Unauthorized(
+            "labelling needs the label token in the X-Label-Token header",
+            headers={"WWW-Authenticate": "X-Label-Token"},
+        )
+    if not hmac.compare_digest(
+        x_label_token.encode("utf-8"), expected.get_secret_value().encode("utf-8")
+    ):
+        raise Forbidden("the X-Label-Token header is not the configured label token")
+
+
 JsonBody = Depends(require_json)
 Admin = Depends(require_admin)
+LabelToken = Depends(require_label_token)
 
 
 def wants_png(accept: str | None) -> bool:
@@ -197,12 +220,30 @@ def estimate(
     name="create_label",
     tags=["labels"],
     status_code=status.HTTP_202_ACCEPTED,
-    dependencies=[JsonBody],
+    dependencies=[LabelToken, JsonBody],
     response_model=LabelAccepted,
-    responses={**JSON_BODY_ERRORS, **QUEUE_ERRORS},
+    responses={
+        **JSON_BODY_ERRORS,
+        **QUEUE_ERRORS,
+        401: _err("ERS_LABEL_TOKEN is set and X-Label-Token is missing"),
+        403: _err("X-Label-Token is wrong"),
+    },
     summary="Queue a scene for exact labelling on the workers",
 )
-def create_label(jobs: JobsDep, scene: Annotated[Scene, Body()]) -> LabelAccepted:
+def create_label(state: StateDep, jobs: JobsDep, scene: Annotated[Scene, Body()]) -> LabelAccepted:
+    cells = scene.grid.nx * scene.grid.ny
+    limit = state.settings.max_label_cells
+    if cells > limit:
+        raise RequestValidationError(
+            [
+                {
+                    "loc": ("body", "grid"),
+                    "msg": f"{scene.grid.nx} x {scene.grid.ny} = {cells} cells is more than "
+                    f"one label may ask for ({limit}, ERS_MAX_LABEL_CELLS); split the grid",
+                    "type": "too_many_cells",
+                }
+            ]
+        )
     label_id = jobs.submit_label(scene)
     return LabelAccepted(id=label_id, status=LabelState.QUEUED)
 

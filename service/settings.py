@@ -46,6 +46,11 @@ class Settings(BaseSettings):
         Value expected in the ``X-Admin-Token`` header; None disables the admin routes.
     datasets_dir:
         Committed datasets: ``train/``, ``eval/`` and ``empty/scene-0000.json``.
+    label_token:
+        When set, ``POST /v1/labels`` needs it in the ``X-Label-Token`` header (401
+        missing, 403 wrong); unset, labelling is open to anyone who reaches the API.
+    max_label_cells:
+        Most grid cells one label request may ask for (422 naming ``grid`` beyond).
     estimate_cache_entries, estimate_cache_mib:
         Estimate answers kept per API process for repeated identical requests (0: off),
         and the most memory they may take (MiB). See :mod:`service.response_cache`.
@@ -68,16 +73,18 @@ class Settings(BaseSettings):
         DEFAULT_MODEL_CHECK_INTERVAL_S
     )
     retrain_trees: Annotated[int, Field(ge=1, le=2000)] = DEFAULT_RETRAIN_TREES
+    label_token: SecretStr | None = None
+    max_label_cells: Annotated[int, Field(ge=1, le=40_000)] = 10_000
     estimate_cache_entries: Annotated[int, Field(ge=0, le=100_000)] = 256
     estimate_cache_mib: Annotated[int, Field(ge=1, le=4096)] = 64
 
-    @field_validator("admin_token")
+    @field_validator("admin_token", "label_token")
     @classmethod
     def _token_not_trivial(cls, value: SecretStr | None) -> SecretStr | None:
         if value is not None and value.get_secret_value() == "":
             return None  # ERS_ADMIN_TOKEN= (empty) means "no token": admin routes off
         if value is not None and len(value.get_secret_value()) < 16:
-            raise ValueError("ERS_ADMIN_TOKEN must be at least 16 characters long")
+            raise ValueError("tokens (ERS_ADMIN_TOKEN, ERS_LABEL_TOKEN) need 16 characters or more")
         return value
 
     @property

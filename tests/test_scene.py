@@ -496,3 +496,12 @@ def test_committed_example_file_is_the_example_scene() -> None:
     path = Path(__file__).resolve().parents[1] / "examples" / "scene.json"
     assert json.loads(path.read_text()) == EXAMPLE_SCENE
     parse_scene(EXAMPLE_SCENE)
+
+
+def test_a_position_too_far_names_its_distance() -> None:
+    with pytest.raises(ValidationError) as info:
+        Scene.model_validate(
+            {"obstacles": [{"center": [30.0, 40.0, 0.1], "size": [0.1, 0.1, 0.1]}]}
+        )
+    text = str(info.value)
+    assert "position is 50.000 m from the origin" in text and "{dist" not in text

@@ -163,6 +163,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"ers worker: error: --nice must be 0..19, got {args.nice}", file=sys.stderr)
         return 2
     queues = args.queue or [os.environ.get("ERS_QUEUE_NAME", DEFAULT_QUEUE)]
+    os.umask(0o077)  # labels and models written by jobs: this user's alone (0600 / 0700)
     if args.nice:
         os.nice(args.nice)  # inherited by every worker, job and labelling process
     from redis import Redis

@@ -87,8 +87,8 @@ def _check_position(value: Sequence[float]) -> None:
     if dist > MAX_POSITION_M:
         raise PydanticCustomError(
             "position_too_far",
-            "position is {dist:.3f} m from the origin; at most {limit} m allowed",
-            {"dist": dist, "limit": MAX_POSITION_M},
+            "position is {dist} m from the origin; at most {limit} m allowed",
+            {"dist": f"{dist:.3f}", "limit": MAX_POSITION_M},
         )
 
 

@@ -165,3 +165,30 @@ def test_retrain_failure_is_reported(tmp_path: Path, redis_url: str):
     assert job["status"] == "failed"
     assert "no training data" in job["error"]
     assert "Traceback" not in json.dumps(job)
+
+
+def test_the_label_token_when_set_is_required(data_dir: Path, datasets_dir: Path, redis_url: str):
+    token = "label-token-0123456789abcdef"
+    api = client(data_dir, datasets_dir, redis_url, label_token=token)
+    r = api.post("/v1/labels", json=SMALL_SCENE)
+    assert r.status_code == 401 and r.json()["error"] == "unauthorized"
+    r = api.post("/v1/labels", json=SMALL_SCENE, headers={"X-Label-Token": "wrong" * 5})
+    assert r.status_code == 403
+    r = api.post("/v1/labels", json=SMALL_SCENE, headers={"X-Label-Token": token})
+    assert r.status_code == 202, r.text
+    # without a configured token the route stays open
+    open_api = client(data_dir, datasets_dir, redis_url)
+    assert open_api.post("/v1/labels", json=SMALL_SCENE).status_code == 202
+    Redis.from_url(redis_url).flushdb()
+
+
+def test_a_label_over_the_cell_limit_is_refused_naming_grid(
+    data_dir: Path, datasets_dir: Path, redis_url: str
+):
+    api = client(data_dir, datasets_dir, redis_url, max_label_cells=100)
+    big = {**SMALL_SCENE, "grid": {**SMALL_SCENE["grid"], "nx": 20, "ny": 20}}
+    r = api.post("/v1/labels", json=big)
+    assert r.status_code == 422
+    body = r.json()
+    assert body["errors"][0]["field"] == "grid" and "400 cells" in body["errors"][0]["message"]
+    assert Redis.from_url(redis_url).keys("rq:job:*") == [], "nothing was queued"

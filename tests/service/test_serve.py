@@ -71,6 +71,10 @@ def test_serve_runs_everything_and_stops_cleanly(tmp_path: Path, datasets_dir: P
         assert (data / "labels" / f"{label_id}.json").exists()
         redis_url = (data / "redis" / "url").read_text().strip()
         assert (data / "redis" / "url").stat().st_mode & 0o077 == 0
+        # nothing in the data dir is readable by other users
+        assert data.stat().st_mode & 0o077 == 0
+        for path in data.rglob("*"):
+            assert path.stat().st_mode & 0o077 == 0, f"{path} is {oct(path.stat().st_mode)}"
         assert Redis.from_url(redis_url).ping()
     finally:
         proc.send_signal(signal.SIGTERM)
