@@ -11,6 +11,7 @@ import json
 import math
 import os
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -102,16 +103,23 @@ def cmd_scene_random(args: argparse.Namespace) -> int:
 EMPTY_LABEL = Path("datasets/empty/scene-0000.json")
 
 
+def _prime_bound(lab: Any) -> None:
+    """Prime the labeller's empty-scene bound from the committed label, when it matches."""
+    from ers.exact import LabelResult
+
+    if EMPTY_LABEL.exists():
+        lab.prime_bound(LabelResult.from_json(json.loads(EMPTY_LABEL.read_text())))
+
+
 def run_label(scene: Any, args: argparse.Namespace) -> Any:
-    from ers.exact import ExactLabeller, LabelResult
+    from ers.exact import ExactLabeller
 
     progress = _Progress(not args.quiet)
     try:
         with ExactLabeller(
             _planner_config(args), processes=args.processes, progress=progress
         ) as lab:
-            if EMPTY_LABEL.exists():
-                lab.prime_bound(LabelResult.from_json(json.loads(EMPTY_LABEL.read_text())))
+            _prime_bound(lab)
             return lab.label(scene)
     finally:
         progress.close()
@@ -314,7 +322,39 @@ def cmd_estimate(args: argparse.Namespace) -> int:
     current = None
     if args.current is not None:
         current = args.current
-    doc = estimate_document(est, scene, top_k=args.top_k, current_xy=current, model_version=version)
+    from ers.estimate.verification import apply_verification, candidates_needed
+
+    if args.paths and not args.verify:
+        raise ErsError("--paths needs --verify K (K candidates to plan exactly)")
+    doc = estimate_document(
+        est,
+        scene,
+        top_k=candidates_needed(args.top_k, args.verify),
+        current_xy=current,
+        model_version=version,
+    )
+    if args.verify:
+        from ers.exact import ExactLabeller
+
+        with ExactLabeller(processes=1) as labeller:
+            _prime_bound(labeller)
+
+            def verify(s: Any, cells: Any, with_paths: bool) -> Any:
+                return labeller.verify(s, cells, with_paths=with_paths)
+
+            t0 = time.perf_counter()
+            apply_verification(
+                doc,
+                scene,
+                args.verify,
+                verify,
+                with_paths=args.paths,
+                current_xy=current,
+                top_k=args.top_k,
+            )
+            doc["verify_ms"] = round(1e3 * (time.perf_counter() - t0), 1)
+    else:
+        doc["candidates"] = doc["candidates"][: args.top_k]
     _write_json(Path(args.out), doc)
     if args.png:
         png = render_png(doc, title=f"Estimated ERS ({version})", scene=scene)
@@ -327,6 +367,7 @@ def cmd_estimate(args: argparse.Namespace) -> int:
         else (
             f"recommended base x={best['x']:.3f} m, y={best['y']:.3f} m, "
             f"estimated ERS {best['ers']:.3f}"
+            + (f", exact ERS {best['ers_exact']:.3f} (verified)" if best.get("verified") else "")
         )
     )
     print(
@@ -589,6 +630,16 @@ def build_parser() -> argparse.ArgumentParser:
     estimate.add_argument("--nx", type=_positive_int(1, 200))
     estimate.add_argument("--ny", type=_positive_int(1, 200))
     estimate.add_argument("--top-k", type=_positive_int(1, 100), default=5)
+    estimate.add_argument(
+        "--verify",
+        type=_positive_int(0, 20),
+        default=0,
+        metavar="K",
+        help="plan the K best candidates exactly and recommend the best verified one",
+    )
+    estimate.add_argument(
+        "--paths", action="store_true", help="with --verify: include the joint-space paths"
+    )
     estimate.add_argument(
         "--current",
         nargs=2,

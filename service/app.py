@@ -23,6 +23,7 @@ from service.response_cache import ResponseCache
 from service.routes import router
 from service.settings import Settings
 from service.state import ServiceState
+from service.verifier import Verifier
 
 logger = logging.getLogger("ers.service")
 
@@ -63,6 +64,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         responses=ResponseCache(
             settings.estimate_cache_entries, settings.estimate_cache_mib * 1024 * 1024
         ),
+        verifier=Verifier(settings.verify_processes, settings.verify_timeout_s),
     )
 
     @asynccontextmanager
@@ -76,6 +78,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         try:
             yield
         finally:
+            state.verifier.close()
             if redis is not None:
                 redis.close()
 

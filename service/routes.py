@@ -10,6 +10,7 @@ from fastapi import APIRouter, Body, Depends, Header, Request, Response, status
 from fastapi.exceptions import RequestValidationError
 
 from ers.estimate.document import estimate_document
+from ers.estimate.verification import apply_verification, candidates_needed
 from ers.heatmap import render_png
 from ers.scene import Scene
 from model_store import Manifest
@@ -198,12 +199,22 @@ def estimate(
     if cached is not None:
         return Response(cached, media_type=media, headers={"X-ERS-Cache": "hit"})
     scene = body.to_scene()
+    verify_k = body.verify.top_k if body.verify is not None else 0
     doc = estimate_document(
         model.estimator,
         scene,
-        top_k=body.top_k,
+        top_k=candidates_needed(body.top_k, verify_k),
         current_xy=body.current_position,
         model_version=model.manifest.version,
+    )
+    apply_verification(
+        doc,
+        scene,
+        verify_k,
+        state.verifier,
+        with_paths=bool(body.verify and body.verify.paths),
+        current_xy=body.current_position,
+        top_k=body.top_k,
     )
     if png:
         title = f"Estimated ERS (model {model.manifest.version})"

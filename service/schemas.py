@@ -11,9 +11,23 @@ from pydantic_core import PydanticCustomError
 
 from ers.estimate.document import DEFAULT_TOP_K
 from ers.estimate.placement import MAX_TOP_K
+from ers.estimate.verification import MAX_VERIFY_TOP_K
 from ers.scene import MAX_POSITION_M, Scene, Vec2
 
 # --- estimate ---------------------------------------------------------------------------
+
+
+class VerifyRequest(BaseModel):
+    """Plan the best candidates exactly (same labeller and seeds as ``ers label``)."""
+
+    model_config = ConfigDict(extra="forbid", strict=True)
+
+    top_k: Annotated[int, Field(ge=0, le=MAX_VERIFY_TOP_K)] = Field(
+        default=0,
+        description="candidates to plan exactly (0: off); up to 3 x this many "
+        "when the first ones are all unreachable",
+    )
+    paths: bool = Field(default=False, description="include the joint-space paths")
 
 
 class EstimateRequest(Scene):
@@ -24,6 +38,7 @@ class EstimateRequest(Scene):
 
     current_position: Vec2 | None = None  # m, (x, y) of the wheelchair's arm base now
     top_k: Annotated[int, Field(ge=1, le=MAX_TOP_K)] = DEFAULT_TOP_K
+    verify: VerifyRequest | None = None
 
     @field_validator("current_position")
     @classmethod
@@ -50,7 +65,35 @@ class EstimateRequest(Scene):
 class BestPose(BaseModel):
     x: float = Field(description="m")
     y: float = Field(description="m")
-    ers: float
+    ers: float = Field(description="estimated ERS")
+    verified: bool = Field(default=False, description="planned exactly (verify.top_k > 0)")
+    ers_exact: float | None = Field(default=None, description="exact ERS when verified")
+
+
+class PlannedPath(BaseModel):
+    waypoints: list[list[float]] = Field(
+        description="joint configurations (rad, 6 each) from the start configuration to "
+        "the grasp, collision-free when re-checked at 0.005 rad"
+    )
+    goal_hand_pose: list[list[float]] = Field(
+        description="4 x 4 pose of the end effector at the last waypoint (m), in the arm's "
+        "link_base frame (origin at the base cell, height base_z, yaw 0)"
+    )
+
+
+class VerifiedCandidate(BaseModel):
+    x: float = Field(description="m")
+    y: float = Field(description="m")
+    row: int
+    col: int
+    ers_estimate: float
+    ers_exact: float = Field(description="cdgt / normaliser, as ers label gives it")
+    cdgt: int = Field(description="approach directions reached, of 17")
+    mask: int = Field(description="bit k: direction k reached (see ers label's directions)")
+    directions_reached: list[int]
+    paths: dict[str, PlannedPath] | None = Field(
+        default=None, description="per reached direction (key: its index), with verify.paths"
+    )
 
 
 class Candidate(BaseModel):
@@ -73,6 +116,9 @@ class EstimateResponse(BaseModel):
     model_version: str | None
     elapsed_ms: float = Field(description="estimation time (ms)")
     warnings: list[str]
+    verified: list[VerifiedCandidate] | None = Field(
+        default=None, description="the candidates planned exactly (with verify.top_k > 0)"
+    )
 
 
 # --- labels -----------------------------------------------------------------------------

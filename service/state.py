@@ -17,6 +17,7 @@ from service.model_holder import ModelHolder
 from service.queue import JobQueue
 from service.response_cache import ResponseCache
 from service.settings import Settings
+from service.verifier import Verifier
 
 
 @dataclass
@@ -31,3 +32,4 @@ class ServiceState:
     redis: Redis | None
     jobs: JobQueue | None
     responses: ResponseCache
+    verifier: Verifier

@@ -32,7 +32,9 @@ from ers_client.models import (
     LabelSummary,
     ModelInfo,
     ModelList,
+    PlannedPath,
     Progress,
+    VerifiedCandidate,
 )
 
 __all__ = [
@@ -55,10 +57,12 @@ __all__ = [
     "ModelInfo",
     "ModelList",
     "NotFound",
+    "PlannedPath",
     "Progress",
     "RateLimited",
     "RetryPolicy",
     "ServerError",
     "Unauthorized",
     "Unavailable",
+    "VerifiedCandidate",
 ]

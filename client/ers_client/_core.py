@@ -88,6 +88,8 @@ def estimate_body(
     grid: Mapping[str, Any] | Sequence[int] | None,
     current_position: Sequence[float] | None,
     top_k: int | None,
+    verify: int = 0,
+    paths: bool = False,
 ) -> dict[str, Any]:
     """The ``POST /v1/estimate`` body: the scene with the optional grid and extras."""
     body = scene_dict(scene)
@@ -102,6 +104,8 @@ def estimate_body(
         body["current_position"] = [float(x), float(y)]
     if top_k is not None:
         body["top_k"] = int(top_k)
+    if verify:
+        body["verify"] = {"top_k": int(verify), "paths": bool(paths)}
     return body
 
 

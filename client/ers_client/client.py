@@ -113,11 +113,16 @@ class ErsClient:
         grid: Grid | None = None,
         current_position: Sequence[float] | None = None,
         top_k: int | None = None,
+        verify: int = 0,
+        paths: bool = False,
     ) -> Estimate:
         """The estimated ERS grid and recommended base pose of ``scene`` (a scene JSON
         object like ``examples/scene.json``); ``grid`` as ``(nx, ny)`` or a grid object,
-        ``current_position`` the arm base now (m)."""
-        body = estimate_body(scene, grid, current_position, top_k)
+        ``current_position`` the arm base now (m). ``verify=K`` plans the K best
+        candidates exactly (about a second) and recommends the best verified one
+        (``best.verified``, ``best.ers_exact``, ``verified``); ``paths`` adds their
+        joint-space paths."""
+        body = estimate_body(scene, grid, current_position, top_k, verify, paths)
         return Estimate.model_validate(self._request("POST", "/v1/estimate", json=body).json())
 
     def estimate_png(
@@ -300,8 +305,10 @@ class AsyncErsClient:
         grid: Grid | None = None,
         current_position: Sequence[float] | None = None,
         top_k: int | None = None,
+        verify: int = 0,
+        paths: bool = False,
     ) -> Estimate:
-        body = estimate_body(scene, grid, current_position, top_k)
+        body = estimate_body(scene, grid, current_position, top_k, verify, paths)
         r = await self._request("POST", "/v1/estimate", json=body)
         return Estimate.model_validate(r.json())
 

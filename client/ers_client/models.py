@@ -18,7 +18,27 @@ class _Model(BaseModel):
 class BestPose(_Model):
     x: float  # m
     y: float  # m
-    ers: float
+    ers: float  # estimated
+    verified: bool = False  # planned exactly (estimate(..., verify=K))
+    ers_exact: float | None = None
+
+
+class PlannedPath(_Model):
+    waypoints: list[list[float]]  # rad, 6 per configuration, start first
+    goal_hand_pose: list[list[float]]  # 4 x 4, m, arm link_base frame
+
+
+class VerifiedCandidate(_Model):
+    x: float  # m
+    y: float  # m
+    row: int
+    col: int
+    ers_estimate: float
+    ers_exact: float
+    cdgt: int
+    mask: int
+    directions_reached: list[int]
+    paths: dict[str, PlannedPath] | None = None
 
 
 class Candidate(_Model):
@@ -43,6 +63,7 @@ class Estimate(_Model):
     model_version: str | None
     elapsed_ms: float
     warnings: list[str]
+    verified: list[VerifiedCandidate] | None = None
 
     def to_numpy(self) -> dict[str, Any]:
         """``x``, ``y``, ``ers`` and ``std`` as numpy arrays (needs numpy installed)."""

@@ -30,6 +30,7 @@ from ers.exact.labeller import (
     empty_scene,
     label_cells,
     merge_partials,
+    verify_cells,
 )
 from ers.exact.planning import CellPlanner, PlanStats, problem_seed, rrt_connect
 
@@ -54,6 +55,7 @@ __all__ = [
     "grid_goals",
     "label_cells",
     "merge_partials",
+    "verify_cells",
     "planning_bounds",
     "problem_seed",
     "rrt_connect",

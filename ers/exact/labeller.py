@@ -153,6 +153,57 @@ def label_cells(
     return out
 
 
+def verify_cells(
+    scene: Scene,
+    cells: Sequence[Cell],
+    *,
+    config: PlannerConfig,
+    bound: dict[Cell, int],
+    with_paths: bool = False,
+) -> list[dict[str, Any]]:
+    """The exact CDGT and mask of a few cells of ``scene.grid``, as ``ers label`` gives
+    them (same planner, configuration, bound and per-cell seeds), in this process.
+
+    Each entry: ``row``, ``col``, ``cdgt``, ``mask``, ``directions_reached`` and, with
+    ``with_paths``, ``paths``: per reached direction (as a string key) the joint-space
+    ``waypoints`` (rad, start first) and the ``goal_hand_pose`` (4 x 4, m, in the arm's
+    ``link_base`` frame, whose origin is the base cell at height ``base_z``).
+    """
+    from ers.robot.arm import fk
+    from ers.robot.world import get_world
+
+    world = get_world()
+    world.set_scene(scene)
+    planner = CellPlanner(world.is_valid, config, PlanStats(), direct_first=True)
+    pts = scene.grid.points()
+    xy = np.asarray([pts[i, j] for i, j in cells]).reshape(-1, 2)
+    skip = base_infeasible(scene, xy) | table_masked(scene, xy)
+    out: list[dict[str, Any]] = []
+    for n, (iy, ix) in enumerate(cells):
+        allowed = int(bound[(iy, ix)])
+        paths: dict[int, JointPath] = {}
+        if not skip[n] and allowed:
+            paths = plan_cell(world, planner, scene, iy, ix, allowed)
+        mask = sum(1 << k for k in paths)
+        entry: dict[str, Any] = {
+            "row": int(iy),
+            "col": int(ix),
+            "cdgt": mask.bit_count(),
+            "mask": mask,
+            "directions_reached": sorted(paths),
+        }
+        if with_paths:
+            entry["paths"] = {
+                str(k): {
+                    "waypoints": [[round(float(v), 6) for v in q] for q in path],
+                    "goal_hand_pose": np.round(fk(np.asarray(path[-1])), 6).tolist(),
+                }
+                for k, path in sorted(paths.items())
+            }
+        out.append(entry)
+    return out
+
+
 def cell_paths(
     scene: Scene, iy: int, ix: int, *, config: PlannerConfig | None = None
 ) -> dict[int, JointPath]:
@@ -521,6 +572,17 @@ class ExactLabeller:
         return n
 
     # ------------------------------------------------------------------ labelling
+    def verify(
+        self, scene: Scene, cells: Sequence[Cell], *, with_paths: bool = False
+    ) -> tuple[list[dict[str, Any]], int]:
+        """:func:`verify_cells` of ``cells`` in this process (the bound from the cache)
+        and the normaliser, so ``cdgt / normaliser`` is each cell's exact ERS."""
+        bound = self.bound(scene.target, scene.base_z, scene.grid, list(cells))
+        entries = verify_cells(
+            scene, list(cells), config=self.config, bound=bound, with_paths=with_paths
+        )
+        return entries, self.normaliser(scene.target, scene.base_z)
+
     def label_rows(self, scene: Scene, rows: Sequence[int]) -> PartialLabel:
         """Label the given rows of ``scene.grid`` (any subset, any order)."""
         t0 = time.perf_counter()

@@ -101,6 +101,10 @@ def test_estimate_typed_and_as_a_picture(live: str) -> None:
         assert arrays["ers"].shape == (10, 12)
         if est.best is not None:
             assert est.best.ers == pytest.approx(est.candidates[0].ers)
+        ver = ers.estimate(ESTIMATE_SCENE, verify=2, paths=True)
+        assert ver.verified is not None and len(ver.verified) >= 2
+        if ver.best is not None:
+            assert ver.best.verified and ver.best.ers_exact is not None
         png = ers.estimate_png(ESTIMATE_SCENE)
         assert png.startswith(b"\x89PNG")
         assert ers.health().status == "ok"
@@ -202,6 +206,8 @@ PAIRS = {
     "ModelInfo": cm.ModelInfo,
     "ModelList": cm.ModelList,
     "Health": cm.Health,
+    "VerifiedCandidate": cm.VerifiedCandidate,
+    "PlannedPath": cm.PlannedPath,
 }
 
 

@@ -1,0 +1,92 @@
+"""Exact verification of estimate candidates, in a small process pool of the API process.
+
+Why here and not on the RQ workers: a verification is short (about a second for 5
+cells) and someone waits for it, while the workers' queue may hold minutes of labelling;
+a queue round trip would put it behind that. The pool's process runs at nice 5, above
+the labelling workers (nice 10) and below the API's own threads, so plain estimates keep
+their latency while verifications run. It is spawned on the first verification (it
+loads PyBullet and OMPL; the API process itself never does), one per API process by
+default (``ERS_VERIFY_PROCESSES``).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import threading
+from concurrent.futures import BrokenExecutor, ProcessPoolExecutor
+from concurrent.futures import TimeoutError as FutureTimeout
+from typing import Any
+
+from ers.scene import Scene
+from service.errors import Unavailable
+
+logger = logging.getLogger("ers.service")
+
+#: CPU priority of the verification processes.
+VERIFY_NICE = 5
+
+_labeller: Any = None
+
+
+def _init() -> None:  # pragma: no cover - runs in the pool's process
+    os.nice(VERIFY_NICE)
+
+
+def _verify(scene_json: str, cells: list[tuple[int, int]], with_paths: bool) -> Any:
+    """In the pool's process: the exact entries of ``cells`` and the normaliser."""
+    global _labeller
+    from ers.exact import ExactLabeller
+
+    if _labeller is None:
+        _labeller = ExactLabeller(processes=1)
+    return _labeller.verify(Scene.model_validate_json(scene_json), cells, with_paths=with_paths)
+
+
+class Verifier:
+    """Callable ``(scene, cells, with_paths) -> (entries, normaliser)`` over the pool."""
+
+    def __init__(self, processes: int, timeout_s: float) -> None:
+        self.processes = processes
+        self.timeout_s = timeout_s
+        self._pool: ProcessPoolExecutor | None = None
+        self._lock = threading.Lock()
+
+    def _get_pool(self) -> ProcessPoolExecutor:
+        with self._lock:
+            if self._pool is None:
+                import multiprocessing as mp
+
+                self._pool = ProcessPoolExecutor(
+                    max_workers=self.processes,
+                    mp_context=mp.get_context("spawn"),
+                    initializer=_init,
+                )
+            return self._pool
+
+    def __call__(
+        self, scene: Scene, cells: list[tuple[int, int]], with_paths: bool
+    ) -> tuple[list[dict[str, Any]], int]:
+        if self.processes == 0:
+            raise Unavailable("exact verification is turned off (ERS_VERIFY_PROCESSES=0)")
+        pool = self._get_pool()
+        try:
+            fut = pool.submit(_verify, scene.model_dump_json(), cells, with_paths)
+            entries, normaliser = fut.result(timeout=self.timeout_s)
+        except FutureTimeout:
+            raise Unavailable(
+                f"exact verification did not finish within {self.timeout_s:.0f} s; retry, or "
+                "ask for fewer candidates (verify.top_k)"
+            ) from None
+        except BrokenExecutor:
+            logger.error("the verification process died; starting a new one")
+            with self._lock:
+                self._pool = None
+            raise Unavailable("the exact verification process died; retry") from None
+        return list(entries), int(normaliser)
+
+    def close(self) -> None:
+        with self._lock:
+            if self._pool is not None:
+                self._pool.shutdown(wait=False, cancel_futures=True)
+                self._pool = None

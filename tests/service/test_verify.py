@@ -1,0 +1,84 @@
+"""Verified placement: the estimate's candidates planned exactly, in the API's pool."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+
+from ers.exact import ExactLabeller, PlannerConfig, label_cells
+from ers.exact.planning import segment_points
+from ers.robot.arm import fk
+from ers.scene import Scene
+from service.app import create_app
+from tests.service.conftest import ESTIMATE_SCENE, make_settings
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture
+def api(data_dir: Path, datasets_dir: Path) -> TestClient:
+    with TestClient(create_app(make_settings(data_dir, datasets_dir))) as client:
+        yield client
+
+
+def test_verified_candidates_are_the_exact_labels_of_their_cells(api: TestClient) -> None:
+    r = api.post("/v1/estimate", json={**ESTIMATE_SCENE, "verify": {"top_k": 3}, "top_k": 2})
+    assert r.status_code == 200, r.text
+    doc = r.json()
+    assert len(doc["candidates"]) == 2
+    verified = doc["verified"]
+    assert 3 <= len(verified) <= 9
+    scene = Scene.model_validate(ESTIMATE_SCENE)
+    cells = [(v["row"], v["col"]) for v in verified]
+    lab = ExactLabeller(processes=1)
+    bound = lab.bound(scene.target, scene.base_z, scene.grid, cells)
+    exact = label_cells(scene, cells, config=PlannerConfig(), bound=bound)
+    assert [v["cdgt"] for v in verified] == exact.cdgt
+    assert [v["mask"] for v in verified] == exact.mask
+    norm = lab.normaliser(scene.target, scene.base_z)
+    for v in verified:
+        assert v["ers_exact"] == pytest.approx(v["cdgt"] / norm, abs=1e-6)
+        assert v["directions_reached"] == [k for k in range(17) if v["mask"] >> k & 1]
+    best = doc["best"]
+    if any(v["ers_exact"] > 0 for v in verified):
+        top = max(v["ers_exact"] for v in verified)
+        assert best["verified"] is True and best["ers_exact"] == top
+    else:
+        assert best is None and doc["warnings"]
+
+
+def test_paths_are_collision_free_and_end_at_their_hand_pose(api: TestClient) -> None:
+    from ers.robot.world import get_world
+
+    r = api.post("/v1/estimate", json={**ESTIMATE_SCENE, "verify": {"top_k": 2, "paths": True}})
+    assert r.status_code == 200, r.text
+    doc = r.json()
+    scene = Scene.model_validate(ESTIMATE_SCENE)
+    world = get_world()
+    world.set_scene(scene)
+    checked = 0
+    for v in doc["verified"]:
+        assert set(v["paths"]) == {str(k) for k in v["directions_reached"]}
+        world.set_base(v["x"], v["y"], scene.base_z)
+        for path in v["paths"].values():
+            q = np.asarray(path["waypoints"])
+            assert world.is_valid(q[0])
+            for a, b in zip(q[:-1], q[1:], strict=True):
+                for p in segment_points(a, b, 0.01):
+                    assert world.is_valid(p)
+            np.testing.assert_allclose(fk(q[-1]), path["goal_hand_pose"], atol=1e-5)
+            checked += 1
+    assert checked > 0, "no path to check: pick a scene with a reachable candidate"
+
+
+def test_verify_limits_are_checked(api: TestClient) -> None:
+    r = api.post("/v1/estimate", json={**ESTIMATE_SCENE, "verify": {"top_k": 21}})
+    assert r.status_code == 422
+    assert r.json()["errors"][0]["field"] == "verify.top_k"
+    r = api.post("/v1/estimate", json={**ESTIMATE_SCENE, "verify": {"top_k": 2, "path": True}})
+    assert r.status_code == 422 and r.json()["errors"][0]["field"] == "verify.path"
+    plain = api.post("/v1/estimate", json=ESTIMATE_SCENE).json()
+    assert "verified" not in plain  # without verify, the answer is as before
