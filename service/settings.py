@@ -78,7 +78,7 @@ class Settings(BaseSettings):
     retrain_trees: Annotated[int, Field(ge=1, le=2000)] = DEFAULT_RETRAIN_TREES
     label_token: SecretStr | None = None
     max_label_cells: Annotated[int, Field(ge=1, le=40_000)] = 10_000
-    verify_processes: Annotated[int, Field(ge=0, le=16)] = 1
+    verify_processes: Annotated[int, Field(ge=0, le=16)] = 2
     verify_timeout_s: Annotated[float, Field(ge=1.0, le=600.0)] = 30.0
     estimate_cache_entries: Annotated[int, Field(ge=0, le=100_000)] = 256
     estimate_cache_mib: Annotated[int, Field(ge=1, le=4096)] = 64

@@ -5,8 +5,8 @@ cells) and someone waits for it, while the workers' queue may hold minutes of la
 a queue round trip would put it behind that. The pool's process runs at nice 5, above
 the labelling workers (nice 10) and below the API's own threads, so plain estimates keep
 their latency while verifications run. It is spawned on the first verification (it
-loads PyBullet and OMPL; the API process itself never does), one per API process by
-default (``ERS_VERIFY_PROCESSES``).
+loads PyBullet and OMPL; the API process itself never does), two per API process by
+default (``ERS_VERIFY_PROCESSES``): one request's cells are split over them.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ from __future__ import annotations
 import logging
 import os
 import threading
+import time
 from concurrent.futures import BrokenExecutor, ProcessPoolExecutor
 from concurrent.futures import TimeoutError as FutureTimeout
 from typing import Any
@@ -70,20 +71,26 @@ class Verifier:
         if self.processes == 0:
             raise Unavailable("exact verification is turned off (ERS_VERIFY_PROCESSES=0)")
         pool = self._get_pool()
+        # the cells split over the pool's processes: one request uses every core it has
+        parts = [cells[i :: self.processes] for i in range(min(self.processes, len(cells)))]
+        deadline = time.monotonic() + self.timeout_s
         try:
-            fut = pool.submit(_verify, scene.model_dump_json(), cells, with_paths)
-            entries, normaliser = fut.result(timeout=self.timeout_s)
+            futs = [
+                pool.submit(_verify, scene.model_dump_json(), part, with_paths) for part in parts
+            ]
+            results = [f.result(timeout=max(0.0, deadline - time.monotonic())) for f in futs]
         except FutureTimeout:
             raise Unavailable(
                 f"exact verification did not finish within {self.timeout_s:.0f} s; retry, or "
                 "ask for fewer candidates (verify.top_k)"
             ) from None
         except BrokenExecutor:
-            logger.error("the verification process died; starting a new one")
+            logger.error("a verification process died; starting new ones")
             with self._lock:
                 self._pool = None
             raise Unavailable("the exact verification process died; retry") from None
-        return list(entries), int(normaliser)
+        by_cell = {(e["row"], e["col"]): e for entries, _ in results for e in entries}
+        return [by_cell[(int(r), int(c))] for r, c in cells], int(results[0][1])
 
     def close(self) -> None:
         with self._lock:

@@ -1,0 +1,164 @@
+"""Benchmark of verified placement (run by hand; prints figures, asserts nothing).
+
+    .venv/bin/python bench/verify.py [--scenes 20] [--duration-s 30] [--api-processes 2]
+
+Starts ``ers serve`` (no labelling workers, its own Redis, a temporary data dir; the
+first model is trained from the committed datasets, about 20 s), then:
+
+1. ``verify.top_k = 5`` on the default 20 x 20 grid, one request at a time, for
+   ``--scenes`` random scenes (1-9 obstacles; all distinct, so nothing is cached):
+   p50 and p99 wall time. Target p50 <= 1.0 s, p99 <= 2.5 s.
+2. Plain estimates from 4 clients (each request different, so each is computed) for
+   ``--duration-s``, first alone and then while one client keeps verifying: p50 and p99
+   of the plain estimates in both phases. Target: p99 <= 30 ms while verifying.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+_HERE = Path(__file__).resolve().parent
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
+
+import argparse  # noqa: E402
+import os  # noqa: E402
+import shutil  # noqa: E402
+import signal  # noqa: E402
+import statistics  # noqa: E402
+import subprocess  # noqa: E402
+import tempfile  # noqa: E402
+import threading  # noqa: E402
+import time  # noqa: E402
+from typing import Any  # noqa: E402
+
+import httpx  # noqa: E402
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _pcts(values: list[float]) -> str:
+    if len(values) < 2:
+        return "n/a"
+    q = statistics.quantiles(values, n=100, method="inclusive")
+    return f"p50 {q[49] * 1e3:.1f} ms, p99 {q[98] * 1e3:.1f} ms ({len(values)} requests)"
+
+
+def _scenes(n: int, seed0: int) -> list[dict[str, Any]]:
+    from ers.scene.generator import random_scene
+
+    return [random_scene(1 + i % 9, seed0 + i).to_json_dict() for i in range(n)]
+
+
+def _plain_clients(
+    url: str, clients: int, duration_s: float, scenes: list[dict[str, Any]]
+) -> list[float]:
+    out: list[float] = []
+    lock = threading.Lock()
+    stop = time.monotonic() + duration_s
+
+    def run(k: int) -> None:
+        with httpx.Client(base_url=url, timeout=30) as c:
+            i = 0
+            while time.monotonic() < stop:
+                body = {**scenes[(k * 997 + i) % len(scenes)], "current_position": [0, -i * 1e-4]}
+                i += 1
+                t0 = time.perf_counter()
+                r = c.post("/v1/estimate", json=body)
+                dt = time.perf_counter() - t0
+                if r.status_code == 200:
+                    with lock:
+                        out.append(dt)
+
+    threads = [threading.Thread(target=run, args=(k,)) for k in range(clients)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--scenes", type=int, default=20)
+    ap.add_argument("--duration-s", type=float, default=30.0)
+    ap.add_argument("--api-processes", type=int, default=2)
+    args = ap.parse_args()
+    from service.embedded_redis import free_port
+
+    tmp = Path(tempfile.mkdtemp(prefix="ers-verify-"))
+    port = free_port()
+    url = f"http://127.0.0.1:{port}"
+    env = dict(os.environ)
+    env.pop("ERS_REDIS_URL", None)
+    env["ERS_DATA_DIR"] = str(tmp / "data")
+    env.setdefault("ERS_CACHE_DIR", str(REPO / ".cache" / "ers"))
+    log = open(tmp / "serve.log", "wb")  # noqa: SIM115 - closed below
+    cmd = [sys.executable, "-m", "service.cli", "--port", str(port), "--processes", "0"]
+    cmd += ["--api-processes", str(args.api_processes)]
+    proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=log, stderr=subprocess.STDOUT)
+    try:
+        deadline = time.monotonic() + 300
+        while True:
+            if proc.poll() is not None:
+                raise SystemExit(f"ers serve exited with {proc.returncode}; see {log.name}")
+            try:
+                if httpx.get(f"{url}/readyz", timeout=2).status_code == 200:
+                    break
+            except httpx.TransportError:
+                pass
+            if time.monotonic() > deadline:
+                raise SystemExit("ers serve did not become ready")
+            time.sleep(0.5)
+        scenes = _scenes(args.scenes, 91_000)
+        with httpx.Client(base_url=url, timeout=120) as c:
+            # warm-up: spawns each API process's verification process
+            for s in _scenes(2 * args.api_processes, 92_000):
+                c.post("/v1/estimate", json={**s, "verify": {"top_k": 5}})
+            times, reach = [], 0
+            for s in scenes:
+                t0 = time.perf_counter()
+                r = c.post("/v1/estimate", json={**s, "verify": {"top_k": 5}})
+                times.append(time.perf_counter() - t0)
+                r.raise_for_status()
+                best = r.json()["best"]
+                reach += best is not None and best.get("ers_exact", 0) > 0
+        print(f"verify.top_k=5, 20 x 20, one request at a time: {_pcts(times)}")
+        print(f"  recommended a verified reachable cell in {reach} of {len(scenes)} scenes")
+        plain = _scenes(400, 93_000)
+        alone = _plain_clients(url, 4, args.duration_s, plain)
+        print(f"plain estimates, 4 clients, alone: {_pcts(alone)}")
+        stop = [False]
+        vtimes: list[float] = []
+
+        def verifier() -> None:
+            with httpx.Client(base_url=url, timeout=120) as c:
+                i = 0
+                while not stop[0]:
+                    t0 = time.perf_counter()
+                    body = {**scenes[i % len(scenes)], "verify": {"top_k": 5}}
+                    body["current_position"] = [0, -i * 1e-4]
+                    c.post("/v1/estimate", json=body)
+                    vtimes.append(time.perf_counter() - t0)
+                    i += 1
+
+        vt = threading.Thread(target=verifier)
+        vt.start()
+        during = _plain_clients(url, 4, args.duration_s, plain)
+        stop[0] = True
+        vt.join()
+        print(f"plain estimates, 4 clients, while one client verifies: {_pcts(during)}")
+        print(f"  verifications meanwhile: {_pcts(vtimes)}")
+        return 0
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+        log.close()
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
