@@ -57,3 +57,27 @@ def test_generate_rejects_bad_arguments(tmp_path: Path) -> None:
         generate(1, -1, tmp_path)
     with pytest.raises(SceneError, match="no such dataset"):
         list(iter_dataset(tmp_path / "missing"))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("index", [2, 6, 8])
+def test_committed_labels_are_reproduced_byte_for_byte(index: int) -> None:
+    """Relabelling a committed training scene (one row, with the configuration recorded in
+    its provenance) gives the same bytes: the house move and the new labeller version
+    changed no answer of the same configuration."""
+
+    from ers.exact import LABELLER_VERSION, ExactLabeller, PlannerConfig
+    from ers.scene import Scene
+
+    path = Path(__file__).resolve().parents[1] / "datasets" / "train" / f"scene-{index:04d}.json"
+    doc = json.loads(path.read_text())
+    assert doc["provenance"]["labeller_version"] == LABELLER_VERSION, (
+        f"{path.name} is from labeller {doc['provenance']['labeller_version']}; relabel it"
+    )
+    config = PlannerConfig.from_dict(doc["provenance"]["budget"])
+    row = 2  # a row at the edge of reach: 8 cells within reach of the empty scene
+    with ExactLabeller(config, processes=1) as lab:
+        part = lab.label_rows(Scene.model_validate(doc["scene"]), [row])
+    assert json.dumps(part.cdgt[0]) == json.dumps(doc["cdgt"][row])
+    assert json.dumps(part.mask[0]) == json.dumps(doc["mask"][row])
+    assert sum(part.cdgt[0]) > 0, "the row checks something reachable"

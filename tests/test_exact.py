@@ -376,3 +376,31 @@ def test_repair_never_depends_on_which_goals_collided(labeller: ExactLabeller) -
     la = np.asarray(labeller.label_rows(less, range(4)).cdgt)
     lb = np.asarray(labeller.label_rows(more, range(4)).cdgt)
     assert (lb > la).sum() <= 1
+
+
+def test_computing_goals_mid_label_keeps_the_scene_in_the_world(
+    tmp_path: object, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Goals are computed in the empty world; the shared collision world must get the
+    scene's obstacles back, or the cells labelled next in the same process would be
+    planned without obstacles (found by relabelling a committed scene on a cold cache)."""
+    from ers.exact import capability
+
+    monkeypatch.setenv("ERS_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(capability, "_MEMO", type(capability._MEMO)())
+    scene = Scene(obstacles=[Obstacle(center=(0.3, -0.3, 0.1), size=(0.2, 0.2, 0.2))])
+    world = get_world()
+    world.set_scene(scene)
+    world.set_base(0.1, -0.5, 0.0)
+    before = (world._scene_key, list(world.obstacle_ids), world._base_key)
+    capability.compute_cell_goals(
+        scene.target,
+        0.0,
+        (0.55, -0.45),
+        PlannerConfig(rolls=4, ik_seeds=2, max_goals=4, repair_rolls=0),
+    )
+    assert (world._scene_key, world._base_key) == (before[0], before[2])
+    assert len(world.obstacle_ids) == 1
+    # and the arm placed inside the obstacle is in collision again
+    world.set_base(0.3, -0.3, 0.0)
+    assert not world.is_valid(np.zeros(6) + np.array([0, math.pi, math.pi, 0, math.pi, 0]))

@@ -203,7 +203,17 @@ def compute_cell_goals(
     target: Target, base_z: float, xy: tuple[float, float], config: PlannerConfig
 ) -> CellGoals:
     """Both goal tiers of the cell at ``xy`` (m), checked valid in the empty world
-    (support plane, target, self-collision)."""
+    (support plane, target, self-collision). The process's collision world gets back the
+    scene and base it had: goals are often computed in the middle of labelling a scene."""
+    from ers.robot.world import get_world
+
+    with get_world().scene_kept():
+        return _goals_in_empty_world(target, base_z, xy, config)
+
+
+def _goals_in_empty_world(
+    target: Target, base_z: float, xy: tuple[float, float], config: PlannerConfig
+) -> CellGoals:
     from ers.robot.world import get_world
 
     x, y = xy

@@ -16,6 +16,8 @@ What counts as a collision (DESIGN section 2):
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import numpy as np
 import numpy.typing as npt
@@ -85,6 +87,7 @@ class CollisionWorld:
         self.target_id = -1
         self.obstacle_ids: list[int] = []
         self._scene_key: str | None = None
+        self._scene: tuple[Scene, bool] | None = None
         self._base_key: tuple[float, float, float] | None = None
         # The base link sits on its mounting plane: never count its contacts.
         p.setCollisionFilterPair(self.arm_id, self.plane_id, -1, -1, 0, physicsClientId=self.client)
@@ -126,7 +129,22 @@ class CollisionWorld:
                 p.setCollisionFilterPair(self.arm_id, body, -1, -1, 0, physicsClientId=self.client)
                 self.obstacle_ids.append(body)
         self._scene_key = key
+        self._scene = (scene, with_obstacles)
         self._base_key = None
+
+    @contextmanager
+    def scene_kept(self) -> Iterator[None]:
+        """Put back the scene and base set before this block (one world per process is
+        shared: computing a cell's goals in the empty world in the middle of labelling a
+        scene must not leave the scene's obstacles removed)."""
+        scene, base = self._scene, self._base_key
+        try:
+            yield
+        finally:
+            if scene is not None:
+                self.set_scene(scene[0], with_obstacles=scene[1])
+            if base is not None:
+                self.set_base(*base)
 
     def set_base(self, x: float, y: float, z: float) -> None:
         """Put the arm's mounting frame at (x, y, z) with yaw 0 (m)."""
