@@ -9,7 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated
 
-from pydantic import Field, SecretStr, field_validator
+from pydantic import Field, SecretStr, ValidationInfo, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 MIB = 1024 * 1024  # bytes
@@ -85,11 +85,12 @@ class Settings(BaseSettings):
 
     @field_validator("admin_token", "label_token")
     @classmethod
-    def _token_not_trivial(cls, value: SecretStr | None) -> SecretStr | None:
+    def _token_not_trivial(cls, value: SecretStr | None, info: ValidationInfo) -> SecretStr | None:
         if value is not None and value.get_secret_value() == "":
             return None  # ERS_ADMIN_TOKEN= (empty) means "no token": admin routes off
         if value is not None and len(value.get_secret_value()) < 16:
-            raise ValueError("tokens (ERS_ADMIN_TOKEN, ERS_LABEL_TOKEN) need 16 characters or more")
+            name = f"ERS_{(info.field_name or 'token').upper()}"
+            raise ValueError(f"{name} must be at least 16 characters long")
         return value
 
     @property
