@@ -355,6 +355,15 @@ def cmd_estimate(args: argparse.Namespace) -> int:
             doc["verify_ms"] = round(1e3 * (time.perf_counter() - t0), 1)
     else:
         doc["candidates"] = doc["candidates"][: args.top_k]
+    if args.advice:
+        from ers.estimate.advice import obstacle_advice
+
+        doc["advice"] = obstacle_advice(est, scene)
+        for a in doc["advice"][:3]:
+            print(
+                f"advice: without obstacle {a['obstacle']} the best estimated ERS would be "
+                f"{a['max_ers_without']:.3f}"
+            )
     _write_json(Path(args.out), doc)
     if args.png:
         png = render_png(doc, title=f"Estimated ERS ({version})", scene=scene)
@@ -639,6 +648,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     estimate.add_argument(
         "--paths", action="store_true", help="with --verify: include the joint-space paths"
+    )
+    estimate.add_argument(
+        "--advice",
+        action="store_true",
+        help="estimate again without each obstacle: which one to move helps most",
     )
     estimate.add_argument(
         "--current",

@@ -30,6 +30,7 @@ from types import FrameType
 from pydantic import SecretStr
 
 from ers.errors import ErsError
+from ers.proc import die_with_parent
 from service.settings import Settings
 
 #: How long workers get to finish their current job on shutdown before they are killed (s).
@@ -107,6 +108,7 @@ def _start_workers(processes: int, redis_url: str, settings: Settings) -> subpro
     env = dict(os.environ)
     env["ERS_REDIS_URL"] = redis_url  # in the environment, not on the command line (ps)
     env["ERS_QUEUE_NAME"] = settings.queue_name
+    parent = os.getpid()
     return subprocess.Popen(
         [
             sys.executable,
@@ -116,9 +118,12 @@ def _start_workers(processes: int, redis_url: str, settings: Settings) -> subpro
             str(processes),
             "--nice",
             str(WORKER_NICE),
+            "--stop-with-parent",
         ],
         env=env,
         start_new_session=True,  # we forward the stop signal ourselves
+        # ... and if serve is killed outright, the supervisor goes too (it stops its own)
+        preexec_fn=lambda: die_with_parent(signal.SIGTERM, parent),
     )
 
 
@@ -229,6 +234,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     from service.app import create_app
     from service.embedded_redis import EmbeddedRedis, RedisStartError
+    from service.owner import DataDirBusy, own_data_dir
 
     # Everything serve and its children write (models, labels, Redis's AOF, the Redis URL
     # with its password) is for this user alone: directories 0700, files 0600.
@@ -243,10 +249,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     redis_server: EmbeddedRedis | None = None
     workers: subprocess.Popen[bytes] | None = None
     try:
-        settings.data_dir.mkdir(parents=True, exist_ok=True)
+        owner_fd = own_data_dir(settings.data_dir)  # noqa: F841 - held until exit
         url = settings.redis_url_value()
         if url is None:
-            redis_server = EmbeddedRedis(settings.redis_dir).start()
+            redis_server = EmbeddedRedis(settings.redis_dir, die_with_parent=True).start()
             url = redis_server.url
             url_file = Path(settings.redis_dir) / "url"
             fd = os.open(url_file, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
@@ -284,6 +290,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
             config = _uvicorn_config(args, "service.app:create_app", api_processes)
             Multiprocess(config, sockets=[sock]).run()  # type: ignore[arg-type]
+    except DataDirBusy as exc:
+        print(f"ers serve: error: {exc}", file=sys.stderr)
+        return 2
     except RedisStartError as exc:
         print(f"ers serve: error: {exc}", file=sys.stderr)
         return 2

@@ -10,14 +10,17 @@ from __future__ import annotations
 import os
 import secrets
 import shutil
+import signal
 import socket
 import subprocess
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from redis import Redis
 from redis.exceptions import RedisError
+
+from ers.proc import die_with_parent
 
 #: How long to wait for a started redis-server to answer PING (s).
 START_TIMEOUT_S = 10.0
@@ -75,13 +78,22 @@ class EmbeddedRedis:
     """
 
     def __init__(
-        self, data_dir: Path | None, *, port: int | None = None, password: str | None = None
+        self,
+        data_dir: Path | None,
+        *,
+        port: int | None = None,
+        password: str | None = None,
+        die_with_parent: bool = False,
     ) -> None:
         # absolute: redis-server runs with this folder as its working directory
         self.data_dir = None if data_dir is None else Path(data_dir).resolve()
         self.port = port or free_port()
         self.password = password or secrets.token_urlsafe(24)
         self.process: subprocess.Popen[bytes] | None = None
+        #: SIGKILL redis-server when the process that started it dies (ers serve, killed
+        #: with -9, would otherwise leave it running on the data dir). Start it from the
+        #: main thread: the kernel ties the signal to the starting thread.
+        self.die_with_parent = die_with_parent
 
     @property
     def url(self) -> str:
@@ -127,6 +139,7 @@ class EmbeddedRedis:
             stderr=subprocess.PIPE,
             cwd=self.data_dir or None,
             start_new_session=True,  # Ctrl-C goes to us; we stop redis last, cleanly
+            preexec_fn=_die_with(os.getpid()) if self.die_with_parent else None,
         )
         assert self.process.stdin is not None
         self.process.stdin.write(f"requirepass {self.password}\n".encode())
@@ -176,3 +189,10 @@ class EmbeddedRedis:
 
     def __exit__(self, *exc: object) -> None:
         self.stop()
+
+
+def _die_with(parent: int) -> Callable[[], None]:
+    def hook() -> None:  # runs in the child between fork and exec
+        die_with_parent(signal.SIGKILL, parent)
+
+    return hook

@@ -9,6 +9,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Body, Depends, Header, Request, Response, status
 from fastapi.exceptions import RequestValidationError
 
+from ers.estimate.advice import obstacle_advice
 from ers.estimate.document import estimate_document
 from ers.estimate.verification import apply_verification, candidates_needed
 from ers.heatmap import render_png
@@ -216,6 +217,8 @@ def estimate(
         current_xy=body.current_position,
         top_k=body.top_k,
     )
+    if body.advice:
+        doc["advice"] = obstacle_advice(model.estimator, scene)
     if png:
         title = f"Estimated ERS (model {model.manifest.version})"
         out = render_png(doc, title=title, scene=scene)

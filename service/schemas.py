@@ -39,6 +39,9 @@ class EstimateRequest(Scene):
     current_position: Vec2 | None = None  # m, (x, y) of the wheelchair's arm base now
     top_k: Annotated[int, Field(ge=1, le=MAX_TOP_K)] = DEFAULT_TOP_K
     verify: VerifyRequest | None = None
+    advice: bool = Field(
+        default=False, description="add `advice`: the estimate without each obstacle in turn"
+    )
 
     @field_validator("current_position")
     @classmethod
@@ -106,6 +109,17 @@ class Candidate(BaseModel):
     col: int
 
 
+class XY(BaseModel):
+    x: float = Field(description="m")
+    y: float = Field(description="m")
+
+
+class Advice(BaseModel):
+    obstacle: int = Field(description="index in the scene's obstacles")
+    max_ers_without: float = Field(description="best estimated ERS with it removed")
+    best_without: XY | None = Field(description="recommended base with it removed")
+
+
 class EstimateResponse(BaseModel):
     x: list[float] = Field(description="cell-centre x coordinates (m), nx values")
     y: list[float] = Field(description="cell-centre y coordinates (m), ny values")
@@ -118,6 +132,9 @@ class EstimateResponse(BaseModel):
     warnings: list[str]
     verified: list[VerifiedCandidate] | None = Field(
         default=None, description="the candidates planned exactly (with verify.top_k > 0)"
+    )
+    advice: list[Advice] | None = Field(
+        default=None, description="with advice: true, the most helpful obstacle removal first"
     )
 
 

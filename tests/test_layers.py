@@ -22,6 +22,7 @@ ALLOWED: dict[str, set[str]] = {
     "learn": {"scene", "robot", "exact", "estimate", "plot"},
     "plot": {"scene"},
     "heatmap": {"scene"},
+    "proc": set(),
 }
 OURS_OUTSIDE_ERS = {"service", "worker", "model_store", "ers_cli", "bench"}
 

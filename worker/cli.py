@@ -23,6 +23,7 @@ from collections.abc import Sequence
 from multiprocessing.process import BaseProcess
 from types import FrameType
 
+from ers.proc import die_with_parent
 from worker import DEFAULT_QUEUE
 
 #: A worker that exits sooner than this after its start is not restarted at once (s).
@@ -43,6 +44,8 @@ def _work(redis_url: str, queues: list[str], burst: bool) -> None:
     # Leave the terminal's process group: Ctrl-C reaches only the supervisor, which asks
     # each worker once (warm shutdown); two signals would make RQ kill the running job.
     os.setpgrp()
+    # A supervisor killed outright (SIGKILL) cannot ask: the kernel does.
+    die_with_parent(signal.SIGTERM)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
     conn = Redis.from_url(redis_url)
     make_worker(queues, conn).work(burst=burst, logging_level="INFO")
@@ -51,7 +54,15 @@ def _work(redis_url: str, queues: list[str], burst: bool) -> None:
 class Supervisor:
     """Keeps ``processes`` worker processes alive until told to stop."""
 
-    def __init__(self, redis_url: str, queues: list[str], processes: int, *, burst: bool) -> None:
+    def __init__(
+        self,
+        redis_url: str,
+        queues: list[str],
+        processes: int,
+        *,
+        burst: bool,
+        stop_with_parent: bool = False,
+    ) -> None:
         self.redis_url = redis_url
         self.queues = queues
         self.processes = processes
@@ -61,6 +72,8 @@ class Supervisor:
         self._children: list[tuple[BaseProcess, float]] = []
         self._first_signal_at = 0.0  # monotonic s
         self._kill_deadline = float("inf")  # monotonic s
+        self.stop_with_parent = stop_with_parent
+        self._ppid = os.getppid()
 
     def _start_one(self) -> tuple[BaseProcess, float]:
         proc = self._ctx.Process(
@@ -95,6 +108,10 @@ class Supervisor:
         )
         while self._children:
             time.sleep(0.2)
+            if self.stop_with_parent and not self.stopping and os.getppid() != self._ppid:
+                logger.warning("the parent process died: stopping the workers now")
+                self._on_signal(signal.SIGTERM, None)
+                self._on_signal(signal.SIGTERM, None)  # second signal: cold, at once
             if time.monotonic() > self._kill_deadline:
                 for proc, _ in self._children:
                     if proc.pid is not None and proc.is_alive():
@@ -135,6 +152,11 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"queue to work on (repeatable; default {DEFAULT_QUEUE!r} or $ERS_QUEUE_NAME)",
     )
     parser.add_argument("--burst", action="store_true", help="stop when the queues are empty")
+    parser.add_argument(
+        "--stop-with-parent",
+        action="store_true",
+        help="stop at once when the parent process dies (ers serve passes it)",
+    )
     parser.add_argument(
         "--nice",
         type=int,
@@ -177,7 +199,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         return 2
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
-    return Supervisor(url, queues, processes, burst=args.burst).run()
+    return Supervisor(
+        url, queues, processes, burst=args.burst, stop_with_parent=args.stop_with_parent
+    ).run()
 
 
 if __name__ == "__main__":

@@ -23,6 +23,7 @@ from ers_client.errors import (
     Unavailable,
 )
 from ers_client.models import (
+    Advice,
     BestPose,
     Candidate,
     Estimate,
@@ -38,6 +39,7 @@ from ers_client.models import (
 )
 
 __all__ = [
+    "Advice",
     "AsyncErsClient",
     "BestPose",
     "Candidate",

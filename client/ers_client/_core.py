@@ -90,6 +90,7 @@ def estimate_body(
     top_k: int | None,
     verify: int = 0,
     paths: bool = False,
+    advice: bool = False,
 ) -> dict[str, Any]:
     """The ``POST /v1/estimate`` body: the scene with the optional grid and extras."""
     body = scene_dict(scene)
@@ -106,6 +107,8 @@ def estimate_body(
         body["top_k"] = int(top_k)
     if verify:
         body["verify"] = {"top_k": int(verify), "paths": bool(paths)}
+    if advice:
+        body["advice"] = True
     return body
 
 

@@ -115,14 +115,15 @@ class ErsClient:
         top_k: int | None = None,
         verify: int = 0,
         paths: bool = False,
+        advice: bool = False,
     ) -> Estimate:
         """The estimated ERS grid and recommended base pose of ``scene`` (a scene JSON
         object like ``examples/scene.json``); ``grid`` as ``(nx, ny)`` or a grid object,
         ``current_position`` the arm base now (m). ``verify=K`` plans the K best
         candidates exactly (about a second) and recommends the best verified one
         (``best.verified``, ``best.ers_exact``, ``verified``); ``paths`` adds their
-        joint-space paths."""
-        body = estimate_body(scene, grid, current_position, top_k, verify, paths)
+        joint-space paths; ``advice`` ranks the obstacles by how much removing each helps."""
+        body = estimate_body(scene, grid, current_position, top_k, verify, paths, advice)
         return Estimate.model_validate(self._request("POST", "/v1/estimate", json=body).json())
 
     def estimate_png(
@@ -307,8 +308,9 @@ class AsyncErsClient:
         top_k: int | None = None,
         verify: int = 0,
         paths: bool = False,
+        advice: bool = False,
     ) -> Estimate:
-        body = estimate_body(scene, grid, current_position, top_k, verify, paths)
+        body = estimate_body(scene, grid, current_position, top_k, verify, paths, advice)
         r = await self._request("POST", "/v1/estimate", json=body)
         return Estimate.model_validate(r.json())
 

@@ -51,6 +51,17 @@ class Candidate(_Model):
     col: int
 
 
+class XY(_Model):
+    x: float  # m
+    y: float  # m
+
+
+class Advice(_Model):
+    obstacle: int  # index in the scene's obstacles
+    max_ers_without: float
+    best_without: XY | None
+
+
 class Estimate(_Model):
     """The estimated ERS grid: ``ers[row][col]`` is the cell at ``(x[col], y[row])``."""
 
@@ -64,6 +75,7 @@ class Estimate(_Model):
     elapsed_ms: float
     warnings: list[str]
     verified: list[VerifiedCandidate] | None = None
+    advice: list[Advice] | None = None
 
     def to_numpy(self) -> dict[str, Any]:
         """``x``, ``y``, ``ers`` and ``std`` as numpy arrays (needs numpy installed)."""

@@ -208,6 +208,8 @@ PAIRS = {
     "Health": cm.Health,
     "VerifiedCandidate": cm.VerifiedCandidate,
     "PlannedPath": cm.PlannedPath,
+    "Advice": cm.Advice,
+    "XY": cm.XY,
 }
 
 

@@ -111,3 +111,73 @@ def test_serve_on_a_busy_port_starts_nothing_and_says_so(tmp_path: Path):
     assert "Traceback" not in out.stderr + out.stdout
     assert "API on" not in out.stdout
     assert not (tmp_path / "data").exists(), "no Redis, workers or store were started"
+
+
+def _processes_with_data_dir(data: Path) -> list[int]:
+    """PIDs whose environment names ``data`` as ERS_DATA_DIR (serve's children inherit it)."""
+    want = f"ERS_DATA_DIR={data}".encode()
+    pids = []
+    for proc in Path("/proc").iterdir():
+        if not proc.name.isdigit() or int(proc.name) == os.getpid():
+            continue
+        try:
+            env = (proc / "environ").read_bytes().split(b"\0")
+            state = (proc / "stat").read_text().split(")")[-1].split()[0]
+        except OSError:
+            continue
+        if want in env and state != "Z":
+            pids.append(int(proc.name))
+    return pids
+
+
+def test_kill_9_of_serve_leaves_no_orphan_and_a_second_serve_refuses(
+    tmp_path: Path, model_template: Path, datasets_dir: Path
+):
+    import shutil
+
+    data = tmp_path / "data"
+    shutil.copytree(model_template, data)
+    port = free_port()
+    env = dict(os.environ)
+    env.pop("ERS_REDIS_URL", None)
+    env.update({"ERS_DATA_DIR": str(data), "ERS_DATASETS_DIR": str(datasets_dir)})
+    env.setdefault("ERS_CACHE_DIR", str(REPO / ".cache" / "ers"))
+    cmd = [sys.executable, "-m", "service.cli", "--processes", "1", "--api-processes", "2"]
+    proc = subprocess.Popen(
+        [*cmd, "--port", str(port)],
+        cwd=REPO,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,  # its own process group, as a shell would give it
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while True:
+            assert proc.poll() is None
+            try:
+                if httpx.get(f"http://127.0.0.1:{port}/readyz", timeout=2).status_code == 200:
+                    break
+            except httpx.TransportError:
+                pass
+            assert time.monotonic() < deadline, "serve did not become ready"
+            time.sleep(0.3)
+        # a second serve on the same data dir refuses, naming the owner
+        second = subprocess.run(
+            [*cmd, "--port", str(free_port())],
+            cwd=REPO,
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        assert second.returncode == 2
+        assert f"another ers serve (pid {proc.pid}) is running on" in second.stderr
+        assert len(_processes_with_data_dir(data)) >= 4  # serve, 2 API, redis, workers
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+    deadline = time.monotonic() + 5.0
+    while _processes_with_data_dir(data) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert _processes_with_data_dir(data) == [], "orphans of a killed serve"

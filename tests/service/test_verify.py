@@ -82,3 +82,16 @@ def test_verify_limits_are_checked(api: TestClient) -> None:
     assert r.status_code == 422 and r.json()["errors"][0]["field"] == "verify.path"
     plain = api.post("/v1/estimate", json=ESTIMATE_SCENE).json()
     assert "verified" not in plain  # without verify, the answer is as before
+
+
+def test_advice_ranks_first_the_obstacle_that_blocks_the_target(api: TestClient) -> None:
+    wall = {"center": [0.0, -0.32, 0.15], "size": [0.9, 0.3, 0.3], "yaw": 0.0}
+    far = {"center": [0.85, 0.85, 0.05], "size": [0.1, 0.1, 0.1], "yaw": 0.0}
+    body = {"obstacles": [far, wall], "table": {"center": [0.0, 0.6], "size": [2.0, 0.8]}}
+    r = api.post("/v1/estimate", json={**body, "advice": True})
+    assert r.status_code == 200, r.text
+    advice = r.json()["advice"]
+    assert [a["obstacle"] for a in advice] == [1, 0]
+    assert advice[0]["max_ers_without"] > advice[1]["max_ers_without"]
+    assert advice[0]["best_without"] is not None
+    assert "advice" not in api.post("/v1/estimate", json=body).json()
