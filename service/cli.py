@@ -235,6 +235,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from service.app import create_app
     from service.embedded_redis import EmbeddedRedis, RedisStartError
     from service.owner import DataDirBusy, own_data_dir
+    from service.redis_watch import RedisWatch
 
     # Everything serve and its children write (models, labels, Redis's AOF, the Redis URL
     # with its password) is for this user alone: directories 0700, files 0600.
@@ -247,6 +248,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     # Until uvicorn installs its own handlers, SIGTERM unwinds like Ctrl-C.
     signal.signal(signal.SIGTERM, _raise_interrupt)
     redis_server: EmbeddedRedis | None = None
+    watch: RedisWatch | None = None
     workers: subprocess.Popen[bytes] | None = None
     try:
         owner_fd = own_data_dir(settings.data_dir)  # noqa: F841 - held until exit
@@ -268,6 +270,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         else:
             _say("using the Redis at ERS_REDIS_URL")
         train_first_model(settings)
+        if redis_server is not None:
+            watch = RedisWatch(redis_server, say=_say).start()
         if processes > 0:
             workers = _start_workers(processes, url, settings)
             _say(f"started {processes} worker process(es)")
@@ -307,10 +311,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         if workers is not None:
             _say("stopping workers")
             _stop_workers(workers)
+        if watch is not None:
+            watch.stop()
         if redis_server is not None:
             _say("stopping redis-server")
             redis_server.stop()
-    return 0
+    return 1 if watch is not None and watch.failed else 0
 
 
 if __name__ == "__main__":

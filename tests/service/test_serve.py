@@ -173,11 +173,142 @@ def test_kill_9_of_serve_leaves_no_orphan_and_a_second_serve_refuses(
         )
         assert second.returncode == 2
         assert f"another ers serve (pid {proc.pid}) is running on" in second.stderr
-        assert len(_processes_with_data_dir(data)) >= 4  # serve, 2 API, redis, workers
+        assert len(_processes_with_data_dir(data)) >= 4  # serve, 2 API, workers
+        assert _redis_pid(data) is not None
     finally:
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait(timeout=30)
     deadline = time.monotonic() + 5.0
-    while _processes_with_data_dir(data) and time.monotonic() < deadline:
+    while (_processes_with_data_dir(data) or _redis_pid(data)) and time.monotonic() < deadline:
         time.sleep(0.1)
     assert _processes_with_data_dir(data) == [], "orphans of a killed serve"
+    assert _redis_pid(data) is None, "redis-server outlived a killed serve"
+
+
+def _redis_pid(data: Path) -> int | None:
+    """The embedded redis-server of the serve on ``data`` (found by its port: redis
+    rewrites its environment with its process title)."""
+    from urllib.parse import urlparse
+
+    url_file = data / "redis" / "url"
+    if not url_file.exists():
+        return None
+    port = urlparse(url_file.read_text().strip()).port
+    for proc in Path("/proc").iterdir():
+        if not proc.name.isdigit():
+            continue
+        try:
+            cmd = (proc / "cmdline").read_bytes().replace(b"\0", b" ")
+            state = (proc / "stat").read_text().split(")")[-1].split()[0]
+        except OSError:
+            continue
+        if b"redis-server" in cmd and f":{port}".encode() in cmd and state != "Z":
+            return int(proc.name)
+    return None
+
+
+def _start_serve(
+    data: Path, datasets_dir: Path, processes: int
+) -> tuple[subprocess.Popen[str], str]:
+    port = free_port()
+    env = dict(os.environ)
+    env.pop("ERS_REDIS_URL", None)
+    env.update({"ERS_DATA_DIR": str(data), "ERS_DATASETS_DIR": str(datasets_dir)})
+    env.setdefault("ERS_CACHE_DIR", str(REPO / ".cache" / "ers"))
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "service.cli",
+            "--port",
+            str(port),
+            "--processes",
+            str(processes),
+            "--api-processes",
+            "1",
+        ],
+        cwd=REPO,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )
+    url = f"http://127.0.0.1:{port}"
+    _wait_ready(url, proc, 120)
+    return proc, url
+
+
+def _wait_ready(url: str, proc: subprocess.Popen[str], timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while True:
+        assert proc.poll() is None, proc.stdout.read() if proc.stdout else ""
+        try:
+            if httpx.get(f"{url}/readyz", timeout=2).status_code == 200:
+                return
+        except httpx.TransportError:
+            pass
+        assert time.monotonic() < deadline, "serve did not become ready"
+        time.sleep(0.2)
+
+
+def _wait_label(url: str, label_id: str, timeout_s: float = 180) -> dict:
+    deadline = time.monotonic() + timeout_s
+    while True:
+        doc = httpx.get(f"{url}/v1/labels/{label_id}", timeout=10).json()
+        if doc["status"] in ("finished", "failed"):
+            return doc
+        assert time.monotonic() < deadline, doc
+        time.sleep(0.3)
+
+
+def test_a_killed_redis_is_restarted_and_keeps_its_data(
+    tmp_path: Path, model_template: Path, datasets_dir: Path
+):
+    import shutil
+
+    data = tmp_path / "data"
+    shutil.copytree(model_template, data)
+    proc, url = _start_serve(data, datasets_dir, processes=1)
+    try:
+        first = httpx.post(f"{url}/v1/labels", json=SMALL_SCENE, timeout=10).json()["id"]
+        assert _wait_label(url, first)["status"] == "finished"
+        pid = _redis_pid(data)
+        assert pid is not None
+        os.kill(pid, signal.SIGKILL)
+        time.sleep(0.5)
+        _wait_ready(url, proc, 30)
+        assert _redis_pid(data) not in (None, pid)
+        # what Redis knew survives (append-only file), and new labels work
+        assert httpx.get(f"{url}/v1/labels/{first}", timeout=10).json()["status"] == "finished"
+        second = httpx.post(f"{url}/v1/labels", json=SMALL_SCENE, timeout=10).json()["id"]
+        assert _wait_label(url, second)["status"] == "finished"
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 0, out
+    assert "restarting it in" in out and "redis-server is back" in out
+
+
+def test_serve_gives_up_after_repeated_redis_deaths(
+    tmp_path: Path, model_template: Path, datasets_dir: Path
+):
+    import shutil
+
+    data = tmp_path / "data"
+    shutil.copytree(model_template, data)
+    proc, url = _start_serve(data, datasets_dir, processes=0)
+    try:
+        deadline = time.monotonic() + 90
+        while proc.poll() is None and time.monotonic() < deadline:
+            pid = _redis_pid(data)
+            if pid is not None:
+                os.kill(pid, signal.SIGKILL)
+            time.sleep(0.2)
+        out, _ = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 1, out
+    assert "giving up and stopping" in out
+    assert _processes_with_data_dir(data) == [] and _redis_pid(data) is None
