@@ -98,6 +98,30 @@ class Supervisor:
                 with contextlib.suppress(ProcessLookupError):
                     os.kill(proc.pid, signal.SIGTERM)
 
+    def _wait_for_redis(self) -> None:
+        """Before restarting a worker: while Redis does not answer, wait with backoff
+        (0.5 s doubling to 10 s), logging once when it goes away and once when it is back,
+        instead of a crash and a traceback every 2 s."""
+        from redis import Redis
+        from redis.exceptions import RedisError
+
+        delay, down_since = 0.5, None
+        while not self.stopping:
+            try:
+                Redis.from_url(self.redis_url, socket_connect_timeout=2).ping()
+            except (RedisError, OSError) as exc:
+                if down_since is None:
+                    down_since = time.monotonic()
+                    logger.warning("Redis is unreachable (%s); waiting for it", type(exc).__name__)
+                time.sleep(delay)
+                delay = min(10.0, delay * 2)
+                continue
+            if down_since is not None:
+                logger.warning(
+                    "Redis is back after %.0f s; restarting workers", time.monotonic() - down_since
+                )
+            return
+
     def run(self) -> int:
         signal.signal(signal.SIGTERM, self._on_signal)
         signal.signal(signal.SIGINT, self._on_signal)
@@ -127,6 +151,9 @@ class Supervisor:
                 logger.warning("worker pid %s exited with %s; restarting", proc.pid, proc.exitcode)
                 if time.monotonic() - started < RESTART_BACKOFF_S:
                     time.sleep(RESTART_BACKOFF_S)
+                self._wait_for_redis()
+                if self.stopping:
+                    continue
                 alive.append(self._start_one())
             self._children = alive
         return 0
