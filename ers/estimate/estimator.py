@@ -64,6 +64,10 @@ class ModelError(ErsError):
     """A model cannot be trained, loaded or used."""
 
 
+#: What parsing a malformed artifact can raise (turned into ModelError).
+_MALFORMED = (KeyError, TypeError, ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error)
+
+
 @dataclass(frozen=True)
 class FreeMap:
     """Empty-scene ERS on a regular grid of cell centres (for the ``free_ers`` feature)."""
@@ -408,15 +412,7 @@ class ErsEstimator:
                 free = _free_map_from(header, z)
         except ModelError:
             raise
-        except (
-            KeyError,
-            TypeError,
-            ValueError,
-            OSError,
-            EOFError,
-            zipfile.BadZipFile,
-            zlib.error,
-        ) as exc:
+        except _MALFORMED as exc:
             raise ModelError(f"model artifact is not an ERS estimator: {exc}") from exc
         est.free_map_ = free
         est.n_training_examples_ = int(header["n_training_examples"])
@@ -493,7 +489,7 @@ def artifact_format(data: bytes) -> int | None:
             header = json.loads(bytes(z["header"]).decode())
         fmt = header.get("format") if isinstance(header, dict) else None
         return fmt if isinstance(fmt, int) else None
-    except (KeyError, ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error):
+    except _MALFORMED:
         return None
 
 
@@ -534,15 +530,7 @@ def migrate_artifact(data: bytes, feature_set_version: str) -> bytes:
             }
     except ModelError:
         raise
-    except (
-        KeyError,
-        TypeError,
-        ValueError,
-        OSError,
-        EOFError,
-        zipfile.BadZipFile,
-        zlib.error,
-    ) as exc:
+    except _MALFORMED as exc:
         raise ModelError(f"model artifact is not an ERS estimator: {exc}") from exc
     new_header = {k: v for k, v in header.items() if k != "max_depth"}
     new_header["format"] = MODEL_FORMAT

@@ -7,14 +7,16 @@ import os
 import shutil
 import subprocess
 import sys
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import httpx
 import pytest
 from redis import Redis
 
-from service.embedded_redis import EmbeddedRedis, find_redis_server
+from service.embedded_redis import EmbeddedRedis, find_redis_server, free_port
 from service.settings import Settings
 
 REPO = Path(__file__).resolve().parents[2]
@@ -167,3 +169,52 @@ def served_version(api: Any, version: str, scene: dict[str, Any], timeout_s: flo
             break
         time.sleep(0.02)
     return got
+
+
+def start_serve(
+    data: Path, datasets_dir: Path, processes: int, api_processes: int = 1, **env_extra: str
+) -> tuple[subprocess.Popen[str], str]:
+    """``ers serve`` on a free port with its own Redis, in its own process group; returns
+    the process and its URL once ``/readyz`` answers 200."""
+    port = free_port()
+    env = dict(os.environ)
+    env.pop("ERS_REDIS_URL", None)
+    env.update({"ERS_DATA_DIR": str(data), "ERS_DATASETS_DIR": str(datasets_dir)})
+    env.setdefault("ERS_CACHE_DIR", str(REPO / ".cache" / "ers"))
+    env.update(env_extra)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "service.cli",
+            "--port",
+            str(port),
+            "--processes",
+            str(processes),
+            "--api-processes",
+            str(api_processes),
+        ],
+        cwd=REPO,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )
+    url = f"http://127.0.0.1:{port}"
+    wait_ready(url, proc, 120)
+    return proc, url
+
+
+def wait_ready(url: str, proc: subprocess.Popen[str], timeout_s: float) -> None:
+    """Until ``/readyz`` answers 200; fails with serve's output if it exits first."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        assert proc.poll() is None, proc.stdout.read() if proc.stdout else ""
+        try:
+            if httpx.get(f"{url}/readyz", timeout=2).status_code == 200:
+                return
+        except httpx.TransportError:
+            pass
+        assert time.monotonic() < deadline, "serve did not become ready"
+        time.sleep(0.2)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import asyncio
 import json
-import os
 import shutil
 import signal
 import subprocess
@@ -31,7 +30,7 @@ from ers_client import (
 from ers_client import models as cm
 
 from service.embedded_redis import free_port
-from tests.service.conftest import ADMIN_TOKEN, ESTIMATE_SCENE, REPO, SMALL_SCENE
+from tests.service.conftest import ADMIN_TOKEN, ESTIMATE_SCENE, REPO, SMALL_SCENE, start_serve
 
 pytestmark = pytest.mark.slow
 
@@ -42,49 +41,15 @@ def live(
 ) -> Iterator[str]:
     data = tmp_path_factory.mktemp("client") / "data"
     shutil.copytree(model_template, data)
-    port = free_port()
-    env = dict(os.environ)
-    env.pop("ERS_REDIS_URL", None)
-    env.update(
-        {
-            "ERS_DATA_DIR": str(data),
-            "ERS_DATASETS_DIR": str(datasets_dir),
-            "ERS_ADMIN_TOKEN": ADMIN_TOKEN,
-            "ERS_RETRAIN_TREES": "10",
-            "ERS_MODEL_CHECK_INTERVAL_S": "0",
-        }
+    proc, url = start_serve(
+        data,
+        datasets_dir,
+        processes=1,
+        ERS_ADMIN_TOKEN=ADMIN_TOKEN,
+        ERS_RETRAIN_TREES="10",
+        ERS_MODEL_CHECK_INTERVAL_S="0",
     )
-    env.setdefault("ERS_CACHE_DIR", str(REPO / ".cache" / "ers"))
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "service.cli",
-            "--port",
-            str(port),
-            "--processes",
-            "1",
-            "--api-processes",
-            "1",
-        ],
-        cwd=REPO,
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
-    url = f"http://127.0.0.1:{port}"
     try:
-        deadline = time.monotonic() + 180
-        while True:
-            assert proc.poll() is None, proc.stdout.read() if proc.stdout else ""
-            try:
-                if httpx.get(f"{url}/readyz", timeout=2).status_code == 200:
-                    break
-            except httpx.TransportError:
-                pass
-            assert time.monotonic() < deadline, "serve did not become ready"
-            time.sleep(0.3)
         yield url
     finally:
         proc.send_signal(signal.SIGTERM)

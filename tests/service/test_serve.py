@@ -15,7 +15,7 @@ from redis import Redis
 from redis.exceptions import RedisError
 
 from service.embedded_redis import free_port
-from tests.service.conftest import ESTIMATE_SCENE, REPO, SMALL_SCENE
+from tests.service.conftest import ESTIMATE_SCENE, REPO, SMALL_SCENE, start_serve, wait_ready
 
 pytestmark = pytest.mark.slow
 
@@ -37,16 +37,7 @@ def test_serve_runs_everything_and_stops_cleanly(tmp_path: Path, datasets_dir: P
     )
     url = f"http://127.0.0.1:{port}"
     try:
-        deadline = time.monotonic() + 180
-        while True:
-            assert proc.poll() is None, proc.stdout.read() if proc.stdout else ""
-            try:
-                if httpx.get(f"{url}/readyz", timeout=2).status_code == 200:
-                    break
-            except httpx.TransportError:
-                pass
-            assert time.monotonic() < deadline, "serve did not become ready"
-            time.sleep(0.3)
+        wait_ready(url, proc, 180)
         # Keep-alive answers come at once: the pre-bound socket is TCP, so asyncio sets
         # TCP_NODELAY (without it each answer waits ~40 ms for a delayed ACK).
         with httpx.Client() as client:
@@ -60,12 +51,13 @@ def test_serve_runs_everything_and_stops_cleanly(tmp_path: Path, datasets_dir: P
         r = httpx.post(f"{url}/v1/estimate", json=ESTIMATE_SCENE, timeout=30)
         assert r.status_code == 200 and r.json()["model_version"].startswith("v0001-")
         # The embedded workers label a scene.
+        deadline = time.monotonic() + 300
         label_id = httpx.post(f"{url}/v1/labels", json=SMALL_SCENE, timeout=10).json()["id"]
         while True:
             doc = httpx.get(f"{url}/v1/labels/{label_id}", timeout=10).json()
             if doc["status"] in ("finished", "failed"):
                 break
-            assert time.monotonic() < deadline + 120, doc
+            assert time.monotonic() < deadline, doc
             time.sleep(0.3)
         assert doc["status"] == "finished", doc
         assert (data / "labels" / f"{label_id}.json").exists()
@@ -152,16 +144,7 @@ def test_kill_9_of_serve_leaves_no_orphan_and_a_second_serve_refuses(
         start_new_session=True,  # its own process group, as a shell would give it
     )
     try:
-        deadline = time.monotonic() + 120
-        while True:
-            assert proc.poll() is None
-            try:
-                if httpx.get(f"http://127.0.0.1:{port}/readyz", timeout=2).status_code == 200:
-                    break
-            except httpx.TransportError:
-                pass
-            assert time.monotonic() < deadline, "serve did not become ready"
-            time.sleep(0.3)
+        wait_ready(f"http://127.0.0.1:{port}", proc, 120)
         # a second serve on the same data dir refuses, naming the owner
         second = subprocess.run(
             [*cmd, "--port", str(free_port())],
@@ -207,51 +190,6 @@ def _redis_pid(data: Path) -> int | None:
     return None
 
 
-def _start_serve(
-    data: Path, datasets_dir: Path, processes: int
-) -> tuple[subprocess.Popen[str], str]:
-    port = free_port()
-    env = dict(os.environ)
-    env.pop("ERS_REDIS_URL", None)
-    env.update({"ERS_DATA_DIR": str(data), "ERS_DATASETS_DIR": str(datasets_dir)})
-    env.setdefault("ERS_CACHE_DIR", str(REPO / ".cache" / "ers"))
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "service.cli",
-            "--port",
-            str(port),
-            "--processes",
-            str(processes),
-            "--api-processes",
-            "1",
-        ],
-        cwd=REPO,
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        start_new_session=True,
-    )
-    url = f"http://127.0.0.1:{port}"
-    _wait_ready(url, proc, 120)
-    return proc, url
-
-
-def _wait_ready(url: str, proc: subprocess.Popen[str], timeout_s: float) -> None:
-    deadline = time.monotonic() + timeout_s
-    while True:
-        assert proc.poll() is None, proc.stdout.read() if proc.stdout else ""
-        try:
-            if httpx.get(f"{url}/readyz", timeout=2).status_code == 200:
-                return
-        except httpx.TransportError:
-            pass
-        assert time.monotonic() < deadline, "serve did not become ready"
-        time.sleep(0.2)
-
-
 def _wait_label(url: str, label_id: str, timeout_s: float = 180) -> dict:
     deadline = time.monotonic() + timeout_s
     while True:
@@ -269,7 +207,7 @@ def test_a_killed_redis_is_restarted_and_keeps_its_data(
 
     data = tmp_path / "data"
     shutil.copytree(model_template, data)
-    proc, url = _start_serve(data, datasets_dir, processes=1)
+    proc, url = start_serve(data, datasets_dir, processes=1)
     try:
         first = httpx.post(f"{url}/v1/labels", json=SMALL_SCENE, timeout=10).json()["id"]
         assert _wait_label(url, first)["status"] == "finished"
@@ -277,7 +215,7 @@ def test_a_killed_redis_is_restarted_and_keeps_its_data(
         assert pid is not None
         os.kill(pid, signal.SIGKILL)
         time.sleep(0.5)
-        _wait_ready(url, proc, 30)
+        wait_ready(url, proc, 30)
         assert _redis_pid(data) not in (None, pid)
         # what Redis knew survives (append-only file), and new labels work
         assert httpx.get(f"{url}/v1/labels/{first}", timeout=10).json()["status"] == "finished"
@@ -297,7 +235,7 @@ def test_serve_gives_up_after_repeated_redis_deaths(
 
     data = tmp_path / "data"
     shutil.copytree(model_template, data)
-    proc, url = _start_serve(data, datasets_dir, processes=0)
+    proc, url = start_serve(data, datasets_dir, processes=0)
     try:
         deadline = time.monotonic() + 90
         while proc.poll() is None and time.monotonic() < deadline:
