@@ -60,6 +60,11 @@ class Conflict(ServiceError):
     code = "conflict"
 
 
+class NotAcceptable(ServiceError):
+    status_code = 406
+    code = "not_acceptable"
+
+
 class PayloadTooLarge(ServiceError):
     status_code = 413
     code = "payload_too_large"

@@ -15,7 +15,14 @@ from ers.estimate.verification import apply_verification, candidates_needed
 from ers.heatmap import render_png
 from ers.scene import Scene
 from model_store import Manifest
-from service.errors import Forbidden, NotFound, Unauthorized, Unavailable, UnsupportedMediaType
+from service.errors import (
+    Forbidden,
+    NotAcceptable,
+    NotFound,
+    Unauthorized,
+    Unavailable,
+    UnsupportedMediaType,
+)
 from service.queue import JobQueue
 from service.schemas import (
     ErrorBody,
@@ -114,9 +121,18 @@ Admin = Depends(require_admin)
 LabelToken = Depends(require_label_token)
 
 
+LOCATION_HEADER = {
+    "description": "where to poll the new job's status",
+    "schema": {"type": "string"},
+}
+#: The estimate's format depends on Accept: caches must key on it.
+VARY = {"Vary": "Accept"}
+
+
 def wants_png(accept: str | None) -> bool:
-    """Whether the Accept header prefers ``image/png`` over ``application/json``."""
-    if not accept:
+    """Whether the Accept header prefers ``image/png`` over ``application/json``;
+    NotAcceptable (406) when it accepts neither."""
+    if not accept or not accept.strip():
         return False
     png_q = json_q = 0.0
     for part in accept.split(","):
@@ -137,6 +153,10 @@ def wants_png(accept: str | None) -> bool:
             json_q = max(json_q, q)
         elif media in ("application/*", "*/*"):
             json_q = max(json_q, q * 0.99)
+    if png_q <= 0.0 and json_q <= 0.0:
+        raise NotAcceptable(
+            f"this route answers application/json or image/png, not {accept.strip()[:100]!r}"
+        )
     return png_q > json_q
 
 
@@ -171,16 +191,18 @@ router = APIRouter(responses=COMMON_ERRORS)
     response_model=EstimateResponse,
     responses={
         200: {
-            "content": {PNG: {}},
-            "description": "JSON estimate, or a PNG heatmap",
+            "content": {PNG: {"schema": {"type": "string", "format": "binary"}}},
+            "description": "JSON estimate, or a PNG heatmap (`Accept: image/png`)",
             "headers": {
                 "X-ERS-Cache": {
                     "description": "`hit` when the same request was answered before by "
                     "this API process with the same model (the answer is reused)",
                     "schema": {"type": "string", "enum": ["hit", "miss"]},
-                }
+                },
+                "Vary": {"description": "Accept", "schema": {"type": "string"}},
             },
         },
+        406: _err("the Accept header accepts neither application/json nor image/png"),
         **JSON_BODY_ERRORS,
         422: _err("invalid scene; `errors` names each field"),
         503: _err("no active model"),
@@ -192,13 +214,13 @@ def estimate(
     body: Annotated[EstimateRequest, Body()],
     accept: Annotated[str | None, Header()] = None,
 ) -> Response:
+    png = wants_png(accept)  # 406 before any work when neither format is acceptable
     model = state.models.current()
-    png = wants_png(accept)
     media = PNG if png else JSON
     key = state.responses.key(model.manifest.version, media, body.model_dump_json())
     cached = state.responses.get(key)
     if cached is not None:
-        return Response(cached, media_type=media, headers={"X-ERS-Cache": "hit"})
+        return Response(cached, media_type=media, headers={"X-ERS-Cache": "hit", **VARY})
     scene = body.to_scene()
     verify_k = body.verify.top_k if body.verify is not None else 0
     doc = estimate_document(
@@ -225,7 +247,7 @@ def estimate(
     else:
         out = json.dumps(doc, separators=(",", ":"), allow_nan=False).encode()
     state.responses.put(key, out)
-    return Response(out, media_type=media, headers={"X-ERS-Cache": "miss"})
+    return Response(out, media_type=media, headers={"X-ERS-Cache": "miss", **VARY})
 
 
 # --- labels -----------------------------------------------------------------------------
@@ -239,12 +261,15 @@ def estimate(
     responses={
         **JSON_BODY_ERRORS,
         **QUEUE_ERRORS,
+        202: {"headers": {"Location": LOCATION_HEADER}},
         401: _err("ERS_LABEL_TOKEN is set and X-Label-Token is missing"),
         403: _err("X-Label-Token is wrong"),
     },
     summary="Queue a scene for exact labelling on the workers",
 )
-def create_label(state: StateDep, jobs: JobsDep, scene: Annotated[Scene, Body()]) -> LabelAccepted:
+def create_label(
+    state: StateDep, jobs: JobsDep, scene: Annotated[Scene, Body()], response: Response
+) -> LabelAccepted:
     cells = scene.grid.nx * scene.grid.ny
     limit = state.settings.max_label_cells
     if cells > limit:
@@ -259,6 +284,7 @@ def create_label(state: StateDep, jobs: JobsDep, scene: Annotated[Scene, Body()]
             ]
         )
     label_id = jobs.submit_label(scene)
+    response.headers["Location"] = f"/v1/labels/{label_id}"
     return LabelAccepted(id=label_id, status=LabelState.QUEUED)
 
 
@@ -298,12 +324,16 @@ def get_label(jobs: JobsDep, label_id: str) -> LabelStatus:
     status_code=status.HTTP_202_ACCEPTED,
     dependencies=[Admin],
     response_model=JobAccepted,
-    responses={**ADMIN_ERRORS, **QUEUE_ERRORS},
+    responses={202: {"headers": {"Location": LOCATION_HEADER}}, **ADMIN_ERRORS, **QUEUE_ERRORS},
     summary="Queue retraining on the datasets plus the labels store",
 )
-def retrain(jobs: JobsDep, body: Annotated[RetrainRequest | None, Body()] = None) -> JobAccepted:
+def retrain(
+    jobs: JobsDep, response: Response, body: Annotated[RetrainRequest | None, Body()] = None
+) -> JobAccepted:
     activation = body.activation if body is not None else "if_not_worse"
-    return JobAccepted(id=jobs.submit_retrain(activation), status="queued")
+    job_id = jobs.submit_retrain(activation)
+    response.headers["Location"] = f"/v1/jobs/{job_id}"
+    return JobAccepted(id=job_id, status="queued")
 
 
 @router.get(

@@ -410,3 +410,14 @@ def test_the_response_cache_is_bounded() -> None:
     off = ResponseCache(max_entries=0, max_bytes=400)
     off.put(keys[1], b"z")
     assert off.get(keys[1]) is None
+
+
+def test_unacceptable_formats_get_406_and_answers_vary_on_accept(api: TestClient):
+    r = api.post("/v1/estimate", json=scene(), headers={"accept": "text/csv"})
+    assert r.status_code == 406 and r.json()["error"] == "not_acceptable"
+    assert "application/json or image/png" in r.json()["detail"]
+    for accept in ("application/json", "image/png", "*/*", "image/webp, image/png;q=0.5"):
+        r = api.post("/v1/estimate", json=scene(), headers={"accept": accept})
+        assert r.status_code == 200, (accept, r.text)
+        assert r.headers["vary"] == "Accept"
+    assert r.headers["content-type"] == "image/png"

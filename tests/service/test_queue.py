@@ -147,7 +147,9 @@ def test_retrain_activates_a_new_model_that_estimates_report(
     assert api.get("/readyz").status_code == 200
 
     # A second retrain (same data, same seed) is not worse, so it is activated too.
-    job_id = api.post("/v1/admin/retrain", headers=admin()).json()["id"]
+    posted = api.post("/v1/admin/retrain", headers=admin())
+    job_id = posted.json()["id"]
+    assert posted.headers["location"] == f"/v1/jobs/{job_id}"
     run_workers(redis_url, n=1)
     job = api.get(f"/v1/jobs/{job_id}").json()
     assert job["status"] == "finished" and job["result"]["activated"] is True, job
@@ -176,6 +178,7 @@ def test_the_label_token_when_set_is_required(data_dir: Path, datasets_dir: Path
     assert r.status_code == 403
     r = api.post("/v1/labels", json=SMALL_SCENE, headers={"X-Label-Token": token})
     assert r.status_code == 202, r.text
+    assert r.headers["location"] == f"/v1/labels/{r.json()['id']}"
     # without a configured token the route stays open
     open_api = client(data_dir, datasets_dir, redis_url)
     assert open_api.post("/v1/labels", json=SMALL_SCENE).status_code == 202
