@@ -6,8 +6,9 @@ import hmac
 import json
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Body, Depends, Header, Request, Response, status
+from fastapi import APIRouter, Body, Depends, Header, Request, Response, Security, status
 from fastapi.exceptions import RequestValidationError
+from fastapi.security import APIKeyHeader
 
 from ers.estimate.advice import obstacle_advice
 from ers.estimate.document import estimate_document
@@ -76,9 +77,24 @@ def require_json(request: Request) -> None:
     )
 
 
+#: The tokens as OpenAPI ``apiKey`` security schemes, so generated clients can carry them.
+ADMIN_KEY = APIKeyHeader(
+    name="X-Admin-Token",
+    scheme_name="AdminToken",
+    description="the service's ERS_ADMIN_TOKEN (admin routes)",
+    auto_error=False,
+)
+LABEL_KEY = APIKeyHeader(
+    name="X-Label-Token",
+    scheme_name="LabelToken",
+    description="the service's ERS_LABEL_TOKEN, when it sets one (POST /v1/labels)",
+    auto_error=False,
+)
+
+
 def require_admin(
     state: StateDep,
-    x_admin_token: Annotated[str | None, Header(description="the admin token")] = None,
+    x_admin_token: Annotated[str | None, Security(ADMIN_KEY)] = None,
 ) -> None:
     """Admin routes: 403 when no token is configured (routes off), 401 missing, 403 wrong."""
     expected = state.settings.admin_token
@@ -97,9 +113,7 @@ def require_admin(
 
 def require_label_token(
     state: StateDep,
-    x_label_token: Annotated[
-        str | None, Header(description="the label token, when the service sets one")
-    ] = None,
+    x_label_token: Annotated[str | None, Security(LABEL_KEY)] = None,
 ) -> None:
     """``POST /v1/labels`` when ``ERS_LABEL_TOKEN`` is set: 401 missing, 403 wrong."""
     expected = state.settings.label_token
@@ -266,6 +280,8 @@ def estimate(
         403: _err("X-Label-Token is wrong"),
     },
     summary="Queue a scene for exact labelling on the workers",
+    # the label token is needed only when the service sets one: no credential also works
+    openapi_extra={"security": [{}]},  # appended to FastAPI's [{"LabelToken": []}]
 )
 def create_label(
     state: StateDep, jobs: JobsDep, scene: Annotated[Scene, Body()], response: Response
