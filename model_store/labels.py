@@ -10,8 +10,10 @@ is refused before a path is built.
 from __future__ import annotations
 
 import json
+import logging
 import re
 import uuid
+from collections.abc import Iterator
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
@@ -20,6 +22,8 @@ from typing import Any
 from ers.errors import SceneError
 from ers.fileio import atomic_write_json
 from model_store.errors import StoreError
+
+logger = logging.getLogger("ers.model_store")
 
 LABEL_ID_RE = re.compile(r"^[0-9a-f]{32}$")
 
@@ -101,11 +105,19 @@ class LabelStore:
             p.stem for p in self.root.iterdir() if p.suffix == ".json" and is_label_id(p.stem)
         )
 
-    def summaries(self) -> list[LabelSummary]:
-        """Summaries of every stored scene, oldest first."""
-        out = []
+    def _readable(self) -> Iterator[tuple[str, dict[str, Any]]]:
+        """(id, document) of every stored scene that can be read; an unreadable file is
+        logged and skipped (the store's fault, not the client's)."""
         for label_id in self.ids():
-            doc = self.read(label_id)
+            try:
+                yield label_id, self.read(label_id)
+            except (SceneError, StoreError) as exc:
+                logger.error("skipping stored label %s: %s", label_id, exc)
+
+    def summaries(self) -> list[LabelSummary]:
+        """Summaries of every readable stored scene, oldest first."""
+        out = []
+        for label_id, doc in self._readable():
             out.append(
                 LabelSummary(
                     id=label_id,
@@ -116,5 +128,5 @@ class LabelStore:
         return sorted(out, key=lambda s: (s.created, s.id))
 
     def documents(self) -> list[dict[str, Any]]:
-        """Every stored document (for training), in id order."""
-        return [self.read(label_id) for label_id in self.ids()]
+        """Every readable stored document (for training), in id order."""
+        return [doc for _, doc in self._readable()]

@@ -421,3 +421,18 @@ def test_unacceptable_formats_get_406_and_answers_vary_on_accept(api: TestClient
         assert r.status_code == 200, (accept, r.text)
         assert r.headers["vary"] == "Accept"
     assert r.headers["content-type"] == "image/png"
+
+
+def test_a_corrupt_stored_label_is_skipped_not_blamed_on_the_client(
+    api: TestClient, data_dir: Path, caplog: pytest.LogCaptureFixture
+):
+    from model_store.labels import new_label_id
+
+    labels = data_dir / "labels"
+    labels.mkdir(parents=True, exist_ok=True)
+    bad = new_label_id()
+    (labels / f"{bad}.json").write_text("{not json")
+    r = api.get("/v1/labels")
+    assert r.status_code == 200, r.text
+    assert bad not in {s["id"] for s in r.json()["labels"]}
+    assert any(bad in rec.getMessage() for rec in caplog.records)
