@@ -195,3 +195,34 @@ def test_a_label_over_the_cell_limit_is_refused_naming_grid(
     body = r.json()
     assert body["errors"][0]["field"] == "grid" and "400 cells" in body["errors"][0]["message"]
     assert Redis.from_url(redis_url).keys("rq:job:*") == [], "nothing was queued"
+
+
+def test_a_small_label_posted_after_a_big_one_is_not_held_behind_its_merge(
+    data_dir: Path, datasets_dir: Path, redis_url: str
+):
+    """The merge job of a label goes to the front of the queue when its last chunk ends,
+    so one worker runs big chunks, big merge, small chunk, small merge: the big label is
+    finished before the small one's chunk even starts (at the back, it would wait)."""
+    from rq.job import Job
+
+    api = client(data_dir, datasets_dir, redis_url, label_chunk_rows=1)
+    # rows of SMALL_SCENE's grid (same cell centres, so the same cached goals and bound)
+    big_scene = {**SMALL_SCENE, "grid": {**SMALL_SCENE["grid"], "y_max": 0.15, "ny": 3}}
+    small_scene = {**SMALL_SCENE, "grid": {**SMALL_SCENE["grid"], "y_max": -0.15, "ny": 1}}
+    big = api.post("/v1/labels", json=big_scene).json()["id"]
+    small = api.post("/v1/labels", json=small_scene).json()["id"]
+    run_workers(redis_url, n=1)
+    conn = Redis.from_url(redis_url)
+    assert api.get(f"/v1/labels/{big}").json()["status"] == "finished"
+    assert api.get(f"/v1/labels/{small}").json()["status"] == "finished"
+    big_merge = Job.fetch(f"label-{big}-aggregate", connection=conn)
+    small_chunks = [
+        Job.fetch(k.decode().removeprefix("rq:job:"), connection=conn)
+        for k in conn.keys(f"rq:job:label-{small}-*")
+        if not k.decode().endswith("aggregate")
+    ]
+    assert small_chunks
+    assert big_merge.ended_at is not None
+    for chunk in small_chunks:
+        assert chunk.started_at is not None and big_merge.ended_at <= chunk.started_at
+    conn.flushdb()
