@@ -9,6 +9,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Body, Depends, Header, Request, Response, Security, status
 from fastapi.exceptions import RequestValidationError
 from fastapi.security import APIKeyHeader
+from pydantic import SecretStr
 
 from ers.estimate.advice import obstacle_advice
 from ers.estimate.document import estimate_document
@@ -92,6 +93,14 @@ LABEL_KEY = APIKeyHeader(
 )
 
 
+def _check_token(expected: SecretStr, given: str | None, header: str, missing: str) -> None:
+    """401 when ``given`` is missing (``missing`` says what to send), 403 when wrong."""
+    if not given:
+        raise Unauthorized(missing, headers={"WWW-Authenticate": header})
+    if not hmac.compare_digest(given.encode("utf-8"), expected.get_secret_value().encode("utf-8")):
+        raise Forbidden(f"the {header} header is not the configured token")
+
+
 def require_admin(
     state: StateDep,
     x_admin_token: Annotated[str | None, Security(ADMIN_KEY)] = None,
@@ -100,15 +109,12 @@ def require_admin(
     expected = state.settings.admin_token
     if expected is None:
         raise Forbidden("admin routes are disabled: set ERS_ADMIN_TOKEN on the server")
-    if x_admin_token is None or x_admin_token == "":
-        raise Unauthorized(
-            "admin route: send the admin token in the X-Admin-Token header",
-            headers={"WWW-Authenticate": "X-Admin-Token"},
-        )
-    if not hmac.compare_digest(
-        x_admin_token.encode("utf-8"), expected.get_secret_value().encode("utf-8")
-    ):
-        raise Forbidden("admin route: the X-Admin-Token header is not the configured token")
+    _check_token(
+        expected,
+        x_admin_token,
+        "X-Admin-Token",
+        "admin route: send the admin token in the X-Admin-Token header",
+    )
 
 
 def require_label_token(
@@ -117,17 +123,13 @@ def require_label_token(
 ) -> None:
     """``POST /v1/labels`` when ``ERS_LABEL_TOKEN`` is set: 401 missing, 403 wrong."""
     expected = state.settings.label_token
-    if expected is None:
-        return
-    if not x_label_token:
-        raise Unauthorized(
+    if expected is not None:
+        _check_token(
+            expected,
+            x_label_token,
+            "X-Label-Token",
             "labelling needs the label token in the X-Label-Token header",
-            headers={"WWW-Authenticate": "X-Label-Token"},
         )
-    if not hmac.compare_digest(
-        x_label_token.encode("utf-8"), expected.get_secret_value().encode("utf-8")
-    ):
-        raise Forbidden("the X-Label-Token header is not the configured label token")
 
 
 JsonBody = Depends(require_json)
