@@ -24,6 +24,7 @@ from service.routes import router
 from service.settings import Settings
 from service.state import ServiceState
 from service.verifier import Verifier
+from service.web import install_web
 
 logger = logging.getLogger("ers.service")
 
@@ -96,6 +97,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.ers = state
     install_error_handlers(app)
     app.include_router(router)
+    install_web(app)
     # Outermost last: metrics see every request, including those refused as too large.
     app.add_middleware(BodyLimitMiddleware, max_body_bytes=settings.max_body_bytes)
     app.add_middleware(MetricsMiddleware, metrics=metrics)

@@ -435,6 +435,19 @@ def rollback_model(state: StateDep) -> ModelInfo:
     return _model_info(state.store.get_manifest(version), version)
 
 
+@router.get(
+    "/v1/admin/check",
+    name="check_admin_token",
+    tags=["admin"],
+    dependencies=[Admin],
+    response_model=Health,
+    responses={**ADMIN_ERRORS},
+    summary="Check an admin token without changing anything (200 when it is right)",
+)
+def check_admin_token() -> Health:
+    return Health(status="ok")
+
+
 # --- operations -------------------------------------------------------------------------
 @router.get("/healthz", name="healthz", tags=["operations"], response_model=Health)
 def healthz() -> Health:

@@ -218,3 +218,25 @@ def wait_ready(url: str, proc: subprocess.Popen[str], timeout_s: float) -> None:
             pass
         assert time.monotonic() < deadline, "serve did not become ready"
         time.sleep(0.2)
+
+
+def redis_pid(data: Path) -> int | None:
+    """The embedded redis-server of the serve on ``data`` (found by its port: redis
+    rewrites its environment with its process title)."""
+    from urllib.parse import urlparse
+
+    url_file = data / "redis" / "url"
+    if not url_file.exists():
+        return None
+    port = urlparse(url_file.read_text().strip()).port
+    for proc in Path("/proc").iterdir():
+        if not proc.name.isdigit():
+            continue
+        try:
+            cmd = (proc / "cmdline").read_bytes().replace(b"\0", b" ")
+            state = (proc / "stat").read_text().split(")")[-1].split()[0]
+        except OSError:
+            continue
+        if b"redis-server" in cmd and f":{port}".encode() in cmd and state != "Z":
+            return int(proc.name)
+    return None

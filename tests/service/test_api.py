@@ -227,7 +227,31 @@ ADMIN_ROUTES = [
     ("post", "/v1/admin/retrain"),
     ("post", "/v1/admin/models/rollback"),
     ("post", "/v1/admin/models/v0001-20260101T000000Z-deadbeef/activate"),
+    ("get", "/v1/admin/check"),
 ]
+
+
+def test_admin_check_answers_ok_for_the_right_token_and_changes_nothing(api: TestClient):
+    before = api.get("/v1/models").json()
+    r = api.get("/v1/admin/check", headers=admin())
+    assert r.status_code == 200 and r.json()["status"] == "ok"
+    assert api.get("/v1/models").json() == before
+
+
+# --- the operator's page ----------------------------------------------------------------
+def test_the_page_and_its_files_are_served_with_a_same_origin_policy(api: TestClient):
+    r = api.get("/")
+    assert r.status_code == 200 and r.headers["content-type"].startswith("text/html")
+    assert "default-src 'none'" in r.headers["content-security-policy"]
+    assert '<script type="module" src="/static/js/app.js">' in r.text
+    for path in ("/static/js/app.js", "/static/js/api.js", "/static/style.css"):
+        f = api.get(path)
+        assert f.status_code == 200, path
+        assert "connect-src 'self'" in f.headers["content-security-policy"]
+        assert "http://" not in f.text and "https://" not in f.text, path  # no CDN
+    assert api.get("/static/../service/app.py").status_code == 404
+    assert api.get("/static/nothing.js").status_code == 404
+    assert "/" not in api.get("/openapi.json").json()["paths"]
 
 
 @pytest.mark.parametrize(("method", "path"), ADMIN_ROUTES)
@@ -354,6 +378,7 @@ def test_operation_ids_are_stable():
         "get_active_model",
         "activate_model",
         "rollback_model",
+        "check_admin_token",
         "healthz",
         "readyz",
         "metrics",

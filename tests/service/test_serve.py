@@ -15,7 +15,14 @@ from redis import Redis
 from redis.exceptions import RedisError
 
 from service.embedded_redis import free_port
-from tests.service.conftest import ESTIMATE_SCENE, REPO, SMALL_SCENE, start_serve, wait_ready
+from tests.service.conftest import (
+    ESTIMATE_SCENE,
+    REPO,
+    SMALL_SCENE,
+    redis_pid,
+    start_serve,
+    wait_ready,
+)
 
 pytestmark = pytest.mark.slow
 
@@ -157,37 +164,15 @@ def test_kill_9_of_serve_leaves_no_orphan_and_a_second_serve_refuses(
         assert second.returncode == 2
         assert f"another ers serve (pid {proc.pid}) is running on" in second.stderr
         assert len(_processes_with_data_dir(data)) >= 4  # serve, 2 API, workers
-        assert _redis_pid(data) is not None
+        assert redis_pid(data) is not None
     finally:
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait(timeout=30)
     deadline = time.monotonic() + 5.0
-    while (_processes_with_data_dir(data) or _redis_pid(data)) and time.monotonic() < deadline:
+    while (_processes_with_data_dir(data) or redis_pid(data)) and time.monotonic() < deadline:
         time.sleep(0.1)
     assert _processes_with_data_dir(data) == [], "orphans of a killed serve"
-    assert _redis_pid(data) is None, "redis-server outlived a killed serve"
-
-
-def _redis_pid(data: Path) -> int | None:
-    """The embedded redis-server of the serve on ``data`` (found by its port: redis
-    rewrites its environment with its process title)."""
-    from urllib.parse import urlparse
-
-    url_file = data / "redis" / "url"
-    if not url_file.exists():
-        return None
-    port = urlparse(url_file.read_text().strip()).port
-    for proc in Path("/proc").iterdir():
-        if not proc.name.isdigit():
-            continue
-        try:
-            cmd = (proc / "cmdline").read_bytes().replace(b"\0", b" ")
-            state = (proc / "stat").read_text().split(")")[-1].split()[0]
-        except OSError:
-            continue
-        if b"redis-server" in cmd and f":{port}".encode() in cmd and state != "Z":
-            return int(proc.name)
-    return None
+    assert redis_pid(data) is None, "redis-server outlived a killed serve"
 
 
 def _wait_label(url: str, label_id: str, timeout_s: float = 180) -> dict:
@@ -211,12 +196,12 @@ def test_a_killed_redis_is_restarted_and_keeps_its_data(
     try:
         first = httpx.post(f"{url}/v1/labels", json=SMALL_SCENE, timeout=10).json()["id"]
         assert _wait_label(url, first)["status"] == "finished"
-        pid = _redis_pid(data)
+        pid = redis_pid(data)
         assert pid is not None
         os.kill(pid, signal.SIGKILL)
         time.sleep(0.5)
         wait_ready(url, proc, 30)
-        assert _redis_pid(data) not in (None, pid)
+        assert redis_pid(data) not in (None, pid)
         # what Redis knew survives (append-only file), and new labels work
         assert httpx.get(f"{url}/v1/labels/{first}", timeout=10).json()["status"] == "finished"
         second = httpx.post(f"{url}/v1/labels", json=SMALL_SCENE, timeout=10).json()["id"]
@@ -239,7 +224,7 @@ def test_serve_gives_up_after_repeated_redis_deaths(
     try:
         deadline = time.monotonic() + 90
         while proc.poll() is None and time.monotonic() < deadline:
-            pid = _redis_pid(data)
+            pid = redis_pid(data)
             if pid is not None:
                 os.kill(pid, signal.SIGKILL)
             time.sleep(0.2)
@@ -249,4 +234,4 @@ def test_serve_gives_up_after_repeated_redis_deaths(
             os.killpg(proc.pid, signal.SIGKILL)
     assert proc.returncode == 1, out
     assert "giving up and stopping" in out
-    assert _processes_with_data_dir(data) == [] and _redis_pid(data) is None
+    assert _processes_with_data_dir(data) == [] and redis_pid(data) is None
