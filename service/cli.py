@@ -107,7 +107,12 @@ def _show_example_estimate(settings: Settings) -> None:
 def _start_workers(processes: int, redis_url: str, settings: Settings) -> subprocess.Popen[bytes]:
     env = dict(os.environ)
     env["ERS_REDIS_URL"] = redis_url  # in the environment, not on the command line (ps)
-    env["ERS_QUEUE_NAME"] = settings.queue_name
+    # the store-side jobs (merge + persist, retrain) use this data dir and these datasets
+    env["ERS_DATA_DIR"] = str(settings.data_dir.resolve())
+    if settings.datasets_dir is not None:
+        env["ERS_DATASETS_DIR"] = str(settings.datasets_dir.resolve())
+    env["ERS_LABEL_QUEUE"] = settings.label_queue
+    env["ERS_STORE_QUEUE"] = settings.store_queue
     parent = os.getpid()
     return subprocess.Popen(
         [
@@ -119,6 +124,8 @@ def _start_workers(processes: int, redis_url: str, settings: Settings) -> subpro
             "--nice",
             str(WORKER_NICE),
             "--stop-with-parent",
+            "--queues",
+            f"{settings.store_queue},{settings.label_queue}",
         ],
         env=env,
         start_new_session=True,  # we forward the stop signal ourselves

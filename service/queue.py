@@ -4,9 +4,13 @@ service never imports the ``worker`` package (nor PyBullet).
 Jobs are stored with RQ's JSONSerializer (the workers use it too): arguments and results
 are plain JSON, and nothing read back from Redis is unpickled.
 
-A labelling request becomes one chunk job per ``label_chunk_rows`` grid rows and one
-aggregation job that depends on all of them (``allow_failure``: it runs even when a chunk
-failed for good, and reports which). See :mod:`worker.jobs` for the Redis layout.
+A labelling request becomes one chunk job per ``label_chunk_rows`` grid rows on the label
+queue (``ers-label``: workers on any machine; the scene goes in and the partial label
+comes out through Redis) and one aggregation job on the store queue (``ers-store``: only
+workers that see the data dir) that depends on all of them (``allow_failure``: it runs
+even when a chunk failed for good, and reports which). Retraining is a store-queue job
+too. No job carries a path: a store-side worker uses its own ``ERS_DATA_DIR`` and
+``ERS_DATASETS_DIR``. See :mod:`worker.jobs` for the Redis layout.
 """
 
 from __future__ import annotations
@@ -15,7 +19,6 @@ import json
 import re
 import uuid
 from datetime import UTC, datetime
-from pathlib import Path
 from typing import Any
 
 from redis import Redis
@@ -28,7 +31,7 @@ from ers.scene import Scene
 from model_store.labels import LabelNotFound, LabelStore, is_label_id, new_label_id
 from service.errors import NotFound
 from service.metrics import ServiceMetrics
-from service.schemas import JobInfo, LabelState, LabelStatus, Progress
+from service.schemas import ExactLabel, JobInfo, LabelState, LabelStatus, Progress
 from service.settings import Settings
 
 LABEL_CHUNK_FUNC = "worker.jobs.label_chunk"
@@ -74,7 +77,9 @@ class JobQueue:
         self.settings = settings
         self.labels = labels
         self.metrics = metrics
-        self.queue = Queue(settings.queue_name, connection=redis, serializer=JSONSerializer)
+        #: chunk jobs (any machine) and store-side jobs (merge, retrain: the data dir's host)
+        self.label_queue = Queue(settings.label_queue, connection=redis, serializer=JSONSerializer)
+        self.store_queue = Queue(settings.store_queue, connection=redis, serializer=JSONSerializer)
 
     # ------------------------------------------------------------------ labelling
     def submit_label(self, scene: Scene) -> str:
@@ -100,7 +105,7 @@ class JobQueue:
         chunk_jobs: dict[str, str] = {}
         for cid, rows in chunks.items():
             job_id = f"label-{label_id}-{cid}"
-            self.queue.enqueue(
+            self.label_queue.enqueue(
                 LABEL_CHUNK_FUNC,
                 args=(label_id, scene_json, rows, cid, keys),
                 job_id=job_id,
@@ -111,9 +116,10 @@ class JobQueue:
                 description=f"label {label_id} rows {rows[0]}..{rows[-1]}",
             )
             chunk_jobs[cid] = job_id
-        self.queue.enqueue(
+        # no path of ours in any job: the store-side worker writes into its own data dir
+        self.store_queue.enqueue(
             LABEL_AGGREGATE_FUNC,
-            args=(label_id, scene_json, chunk_jobs, keys, str(self.labels.root.resolve())),
+            args=(label_id, scene_json, chunk_jobs, keys),
             job_id=f"label-{label_id}-aggregate",
             # at the front once its chunks are done: a small label posted after a big one
             # is merged (and finished) as soon as its own chunks are, not after the big one
@@ -163,7 +169,7 @@ class JobQueue:
             ),
             created=meta.get("created"),
             error=error,
-            result=result,
+            result=None if result is None else ExactLabel.model_validate(result),
         )
 
     def _aggregate_failure(self, job_id: str) -> str | None:
@@ -194,22 +200,18 @@ class JobQueue:
             status=LabelState.FINISHED,
             progress=Progress(cells_done=cells, cells_total=cells, fraction=1.0),
             created=doc.get("created"),
-            result={k: v for k, v in doc.items() if k not in _STORE_ONLY_KEYS},
+            result=ExactLabel.model_validate(
+                {k: v for k, v in doc.items() if k not in _STORE_ONLY_KEYS}
+            ),
         )
 
     # ------------------------------------------------------------------ retraining
     def submit_retrain(self, activation: str) -> str:
         s = self.settings
         job_id = f"retrain-{uuid.uuid4().hex}"
-        datasets: Path | None = s.datasets_dir
-        self.queue.enqueue(
+        self.store_queue.enqueue(
             RETRAIN_FUNC,
-            args=(
-                str(s.data_dir.resolve()),
-                None if datasets is None else str(datasets.resolve()),
-                s.retrain_trees,
-                activation,
-            ),
+            args=(s.retrain_trees, activation),
             job_id=job_id,
             job_timeout=s.retrain_timeout_s,
             result_ttl=s.job_result_ttl_s,
@@ -249,11 +251,11 @@ class JobQueue:
         )
 
     def job_counts(self) -> dict[str, int]:
-        q = self.queue
+        qs = (self.label_queue, self.store_queue)
         return {
-            "queued": q.count,
-            "started": q.started_job_registry.count,
-            "deferred": q.deferred_job_registry.count,
-            "finished": q.finished_job_registry.count,
-            "failed": q.failed_job_registry.count,
+            "queued": sum(q.count for q in qs),
+            "started": sum(q.started_job_registry.count for q in qs),
+            "deferred": sum(q.deferred_job_registry.count for q in qs),
+            "finished": sum(q.finished_job_registry.count for q in qs),
+            "failed": sum(q.failed_job_registry.count for q in qs),
         }

@@ -13,9 +13,11 @@ from pydantic import Field, SecretStr, ValidationInfo, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 MIB = 1024 * 1024  # bytes
+QUEUE_NAME_RE = r"^[A-Za-z0-9_.-]{1,64}$"
 
 DEFAULT_MAX_BODY_BYTES = 1 * MIB  # bytes, largest accepted request body
-DEFAULT_QUEUE = "ers"
+LABEL_QUEUE = "ers-label"  # chunk jobs: any machine (scene in, partial label out, via Redis)
+STORE_QUEUE = "ers-store"  # merge + persist, retrain: only workers that see the data dir
 DEFAULT_LABEL_CHUNK_ROWS = 2  # grid rows per labelling chunk job
 DEFAULT_CHUNK_TIMEOUT_S = 1800  # s, one chunk job (a few rows; the planner budget is counts)
 DEFAULT_AGGREGATE_TIMEOUT_S = 3600  # s, may compute a new target's empty-scene label
@@ -54,6 +56,10 @@ class Settings(BaseSettings):
     verify_processes, verify_timeout_s:
         Processes per API process that plan ``verify`` candidates exactly (0: off), and
         how long a request waits for them (s). See :mod:`service.verifier`.
+    label_queue, store_queue:
+        RQ queues: chunk jobs go to ``label_queue`` (workers on any machine, which need
+        only ``ERS_REDIS_URL``); merging and storing a label, and retraining, go to
+        ``store_queue``, served only by workers that see this data dir (``ers serve``'s).
     estimate_cache_entries, estimate_cache_mib:
         Estimate answers kept per API process for repeated identical requests (0: off),
         and the most memory they may take (MiB). See :mod:`service.response_cache`.
@@ -66,7 +72,8 @@ class Settings(BaseSettings):
     admin_token: SecretStr | None = None
     datasets_dir: Path | None = Field(default_factory=_repo_datasets)
     max_body_bytes: Annotated[int, Field(ge=1024, le=64 * MIB)] = DEFAULT_MAX_BODY_BYTES
-    queue_name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]{1,64}$")] = DEFAULT_QUEUE
+    label_queue: Annotated[str, Field(pattern=QUEUE_NAME_RE)] = LABEL_QUEUE
+    store_queue: Annotated[str, Field(pattern=QUEUE_NAME_RE)] = STORE_QUEUE
     label_chunk_rows: Annotated[int, Field(ge=1, le=200)] = DEFAULT_LABEL_CHUNK_ROWS
     chunk_timeout_s: Annotated[int, Field(ge=10)] = DEFAULT_CHUNK_TIMEOUT_S
     aggregate_timeout_s: Annotated[int, Field(ge=10)] = DEFAULT_AGGREGATE_TIMEOUT_S

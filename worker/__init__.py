@@ -8,7 +8,15 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-DEFAULT_QUEUE = "ers"
+#: Chunk jobs: any machine, stateless (``ERS_REDIS_URL`` is all they need).
+LABEL_QUEUE = "ers-label"
+#: Merging and storing labels, retraining: only workers that see the data dir.
+STORE_QUEUE = "ers-store"
+#: What ``ers worker`` serves by default: labelling only (safe on any machine).
+DEFAULT_QUEUES = (LABEL_QUEUE,)
+#: What ``ers serve``'s own workers serve: the store queue first (short merges are not
+#: held behind long chunks), then labelling.
+ALL_QUEUES = (STORE_QUEUE, LABEL_QUEUE)
 #: Poll interval of the worker's command channel (s). RQ uses 60 s, and its shutdown
 #: then waits on that blocked read for up to a minute before the process can exit.
 PUBSUB_POLL_S = 1.0
@@ -54,7 +62,7 @@ def make_worker(queues: Sequence[str], connection: Any) -> Any:
     return worker
 
 
-def run_burst(redis_url: str, queues: Sequence[str] = (DEFAULT_QUEUE,)) -> bool:
+def run_burst(redis_url: str, queues: Sequence[str] = ALL_QUEUES) -> bool:
     """Run one RQ worker (fork per job) until the queues are empty; True if it did work."""
     from redis import Redis
 
@@ -66,4 +74,12 @@ def run_burst(redis_url: str, queues: Sequence[str] = (DEFAULT_QUEUE,)) -> bool:
         conn.close()
 
 
-__all__ = ["DEFAULT_QUEUE", "RECOVERY_INTERVAL_S", "make_worker", "run_burst"]
+__all__ = [
+    "ALL_QUEUES",
+    "DEFAULT_QUEUES",
+    "LABEL_QUEUE",
+    "RECOVERY_INTERVAL_S",
+    "STORE_QUEUE",
+    "make_worker",
+    "run_burst",
+]

@@ -1,12 +1,15 @@
 """``ers worker`` / ``ers-worker``: start N RQ workers on one machine.
 
-    ers-worker [--processes N] [--redis-url URL] [--queue NAME] [--burst] [--nice N]
+    ers-worker [--processes N] [--redis-url URL] [--queues A,B] [--burst] [--nice N]
 
 Each worker is its own process (RQ's default Worker, which forks once per job, so the
 PyBullet client of a job is made in that job's process). The parent restarts a worker
 that dies, and on SIGTERM or Ctrl-C asks every worker to finish its current job and stop
-(a second signal stops them at once). Point workers on several machines at one Redis
-(``ERS_REDIS_URL``) and one shared ``ERS_DATA_DIR`` to spread the work.
+(a second signal stops them at once). Workers on other machines need only one Redis
+(``ERS_REDIS_URL``) and serve the label queue (the default): scenes come in and partial
+labels go out through Redis, and nothing is written to their disks but the goal cache
+(``ERS_CACHE_DIR``). Only workers on the store queue (``ers serve``'s own) write into
+their ``ERS_DATA_DIR``: the merged labels and the retrained models.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import contextlib
 import logging
 import multiprocessing as mp
 import os
+import re
 import signal
 import sys
 import time
@@ -24,7 +28,8 @@ from multiprocessing.process import BaseProcess
 from types import FrameType
 
 from ers.proc import die_with_parent
-from worker import DEFAULT_QUEUE
+from service.settings import QUEUE_NAME_RE, Settings
+from worker import ALL_QUEUES, DEFAULT_QUEUES
 
 #: A worker that exits sooner than this after its start is not restarted at once (s).
 RESTART_BACKOFF_S = 2.0
@@ -173,10 +178,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="Redis URL (default: $ERS_REDIS_URL)",
     )
     parser.add_argument(
-        "--queue",
-        action="append",
+        "--queues",
         default=None,
-        help=f"queue to work on (repeatable; default {DEFAULT_QUEUE!r} or $ERS_QUEUE_NAME)",
+        help=f"comma-separated queues to work on, in priority order (default: "
+        f"{','.join(DEFAULT_QUEUES)} or $ERS_LABEL_QUEUE, which needs nothing but Redis; "
+        f"{','.join(ALL_QUEUES)} on the machine that owns the data dir, ERS_DATA_DIR)",
     )
     parser.add_argument("--burst", action="store_true", help="stop when the queues are empty")
     parser.add_argument(
@@ -211,7 +217,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not 0 <= args.nice <= 19:
         print(f"ers worker: error: --nice must be 0..19, got {args.nice}", file=sys.stderr)
         return 2
-    queues = args.queue or [os.environ.get("ERS_QUEUE_NAME", DEFAULT_QUEUE)]
+    try:
+        settings = Settings()
+    except ValueError as exc:
+        print(f"ers worker: error: bad ERS_* setting: {exc}", file=sys.stderr)
+        return 2
+    queues = [q.strip() for q in (args.queues or settings.label_queue).split(",")]
+    bad = [q for q in queues if not re.fullmatch(QUEUE_NAME_RE, q)]
+    if bad or not queues:
+        print(
+            f"ers worker: error: --queues must be comma-separated names of letters, digits, "
+            f"'.', '_' or '-' (e.g. {','.join(ALL_QUEUES)}), got {args.queues!r}",
+            file=sys.stderr,
+        )
+        return 2
+    if settings.store_queue in queues:
+        print(
+            f"ers worker: store-side jobs write into {settings.data_dir.resolve()} "
+            f"(ERS_DATA_DIR); datasets {settings.datasets_dir} (ERS_DATASETS_DIR)",
+            flush=True,
+        )
     os.umask(0o077)  # labels and models written by jobs: this user's alone (0600 / 0700)
     if args.nice:
         os.nice(args.nice)  # inherited by every worker, job and labelling process

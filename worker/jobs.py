@@ -21,7 +21,6 @@ import logging
 import os
 import time
 from datetime import UTC, datetime
-from pathlib import Path
 from typing import Any, Literal
 
 # Imported here, in the worker process, so that each work-horse RQ forks per job starts
@@ -42,6 +41,7 @@ from ers.learn.training import train_and_publish
 from ers.scene import parse_scene
 from model_store import ModelStore
 from model_store.labels import LabelStore
+from service.settings import Settings
 from worker.retrain import dataset_dirs, stored_labels
 
 logger = logging.getLogger(__name__)
@@ -127,21 +127,27 @@ def _failure_reason(conn: Redis, job_id: str) -> str:
     return lines[-1] if lines else "unknown error"
 
 
+def store_settings() -> Settings:
+    """The data dir and datasets of this (store-side) worker: ``ERS_DATA_DIR`` and
+    ``ERS_DATASETS_DIR``, read by the service's own settings model."""
+    return Settings()
+
+
 def aggregate_label(
     label_id: str,
     scene_json: str,
     chunk_jobs: dict[str, str],
     keys: dict[str, str],
-    labels_dir: str,
     planner_config: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Check every chunk succeeded, merge them, write the label into the labels store.
+    """Check every chunk succeeded, merge them, write the label into the labels store of
+    this worker's data dir (a store-queue job).
 
     ``chunk_jobs`` maps chunk id -> RQ job id (to report why a chunk failed). Runs after
     every chunk job ended, successfully or not (RQ dependency with ``allow_failure``).
     """
     conn = _connection()
-    store = LabelStore(Path(labels_dir))
+    store = LabelStore(store_settings().labels_dir)
     if store.exists(label_id):
         conn.hset(keys["meta"], mapping={"status": "finished"})
         return {"label_id": label_id, "status": "finished", "already_stored": True}
@@ -178,13 +184,12 @@ def _finish(conn: Redis, keys: dict[str, str], *, status: str, error: str) -> No
 
 
 def retrain(
-    data_dir: str,
-    datasets_dir: str | None,
     n_estimators: int,
     activation: Literal["never", "if_not_worse", "always"] = "if_not_worse",
 ) -> dict[str, Any]:
     """Train on ``<datasets>/train`` plus the labels store, evaluate on ``<datasets>/eval``,
-    publish a new version and activate it per ``activation`` (default: if not worse)."""
+    publish a new version and activate it per ``activation`` (default: if not worse).
+    A store-queue job: the data dir and datasets are this worker's own settings."""
     job = get_current_job()
 
     def progress(message: str) -> None:
@@ -193,8 +198,9 @@ def retrain(
             job.meta["progress"] = message
             job.save_meta()  # type: ignore[no-untyped-call]
 
-    root = Path(data_dir)
-    datasets = None if datasets_dir is None else Path(datasets_dir)
+    settings = store_settings()
+    root = settings.data_dir
+    datasets = settings.datasets_dir
     train_dirs, eval_dir = dataset_dirs(datasets)
     extra = stored_labels(root / "labels")
     progress(f"{len(train_dirs)} dataset folder(s) and {len(extra)} stored label(s)")

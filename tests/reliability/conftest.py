@@ -29,7 +29,9 @@ from tests.service.conftest import (  # noqa: F401 - fixtures
     model_template,
     redis_server,
     redis_url,
+    store_env,
 )
+from worker import ALL_QUEUES
 from worker.jobs import TEST_PAUSE_ENV, TEST_PAUSED_KEY
 
 #: Seconds a chunk pauses (test hook) before storing its result: the window in which a
@@ -38,23 +40,38 @@ PAUSE_S = 2.0
 LABEL_TIMEOUT_S = 120.0  # s, a 4 x 4 labelling through faults
 
 
-def worker_env(url: str, **extra: str) -> dict[str, str]:
-    env = dict(os.environ)
+def worker_env(url: str, data: Path, datasets: Path | None = None, **extra: str) -> dict[str, str]:
+    """A store-side worker's environment: Redis, its data dir ``data`` (and datasets)."""
+    env = store_env(data, datasets)
     env["ERS_REDIS_URL"] = url
-    env.setdefault("ERS_CACHE_DIR", str(REPO / ".cache" / "ers"))
     env.update(extra)
     return env
 
 
 def start_supervisor(
-    url: str, *, processes: int = 1, pause_s: float = PAUSE_S, **extra: str
+    url: str,
+    data: Path,
+    datasets: Path | None = None,
+    *,
+    processes: int = 1,
+    pause_s: float = PAUSE_S,
+    **extra: str,
 ) -> subprocess.Popen[bytes]:
-    """``python -m worker.cli --processes N``: restarts a dead worker, warm/cold stop."""
-    env = worker_env(url, **extra)
+    """``python -m worker.cli --processes N`` on both queues: restarts a dead worker,
+    warm/cold stop; store-side jobs write into ``data``."""
+    env = worker_env(url, data, datasets, **extra)
     if pause_s:
         env[TEST_PAUSE_ENV] = str(pause_s)
     return subprocess.Popen(
-        [sys.executable, "-m", "worker.cli", "--processes", str(processes)],
+        [
+            sys.executable,
+            "-m",
+            "worker.cli",
+            "--processes",
+            str(processes),
+            "--queues",
+            ",".join(ALL_QUEUES),
+        ],
         cwd=REPO,
         env=env,
         stdout=subprocess.DEVNULL,
@@ -62,11 +79,11 @@ def start_supervisor(
     )
 
 
-def start_burst(url: str, n: int = 1, **extra: str) -> list[subprocess.Popen[bytes]]:
+def start_burst(url: str, data: Path, n: int = 1, **extra: str) -> list[subprocess.Popen[bytes]]:
     code = "import sys; from worker import run_burst; run_burst(sys.argv[1])"
+    env = worker_env(url, data, **extra)
     return [
-        subprocess.Popen([sys.executable, "-c", code, url], cwd=REPO, env=worker_env(url, **extra))
-        for _ in range(n)
+        subprocess.Popen([sys.executable, "-c", code, url], cwd=REPO, env=env) for _ in range(n)
     ]
 
 

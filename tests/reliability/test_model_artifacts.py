@@ -8,6 +8,7 @@ import hashlib
 import io
 import os
 import pickle
+import time
 from pathlib import Path
 from typing import Any
 
@@ -113,6 +114,14 @@ def test_bad_artifact_is_refused_and_the_active_model_keeps_serving(
             r = api.post("/v1/estimate", json=ESTIMATE_SCENE)
             assert r.status_code == 200
             assert r.json()["model_version"] == active, "the old model keeps serving"
+            # the refusal is logged by the background loader: wait for it (a loaded
+            # machine may take a moment), answering with the old model meanwhile
+            deadline = time.monotonic() + 20
+            while f"cannot load model version {NEW_VERSION}" not in caplog.text:
+                assert time.monotonic() < deadline, caplog.text
+                r = api.post("/v1/estimate", json=ESTIMATE_SCENE)
+                assert r.json()["model_version"] == active
+                time.sleep(0.05)
         finally:
             mp.undo()
     assert not marker.exists(), "the crafted artifact ran code"

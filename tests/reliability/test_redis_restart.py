@@ -39,7 +39,7 @@ def test_redis_killed_and_restarted_mid_labelling(
         assert conn.config_get("appendfsync") == {"appendfsync": "always"}
         api = api_factory(server.url)
         label_id = api.post("/v1/labels", json=SMALL_SCENE).json()["id"]
-        sup = start_supervisor(server.url)
+        sup = start_supervisor(server.url, data_dir)
         chunk, _ = wait_paused(conn)  # a chunk is mid-way, the other one queued
 
         assert server.process is not None

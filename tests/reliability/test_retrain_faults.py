@@ -69,7 +69,7 @@ def test_retrain_killed_half_way(api_factory, redis_url, data_dir: Path, dataset
     # The full committed datasets: training takes long enough to be killed half-way.
     slow_api = api_factory(redis_url, datasets_dir=REPO / "datasets", retrain_trees=200)
     api = api_factory(redis_url)
-    sup = start_supervisor(redis_url, pause_s=0)
+    sup = start_supervisor(redis_url, data_dir, REPO / "datasets", pause_s=0)
     try:
         job_id = slow_api.post("/v1/admin/retrain", headers=admin()).json()["id"]
         deadline = time.monotonic() + 60

@@ -60,7 +60,7 @@ def test_worker_sigkilled_mid_chunk(api_factory, redis_url, reference_label, dat
     conn = Redis.from_url(redis_url)
     api = api_factory(redis_url)
     label_id = api.post("/v1/labels", json=SMALL_SCENE).json()["id"]
-    sup = start_supervisor(redis_url)
+    sup = start_supervisor(redis_url, data_dir)
     try:
         chunk, horse = wait_paused(conn)
         [worker] = worker_pids(conn)
@@ -76,12 +76,12 @@ def test_worker_sigkilled_mid_chunk(api_factory, redis_url, reference_label, dat
     assert LabelStore(data_dir / "labels").ids() == [label_id]
 
 
-def test_work_horse_sigkilled_mid_chunk(api_factory, redis_url, reference_label):
+def test_work_horse_sigkilled_mid_chunk(api_factory, redis_url, reference_label, data_dir):
     """The job's own process dies: RQ's worker sees it and retries the chunk."""
     conn = Redis.from_url(redis_url)
     api = api_factory(redis_url)
     label_id = api.post("/v1/labels", json=SMALL_SCENE).json()["id"]
-    sup = start_supervisor(redis_url)
+    sup = start_supervisor(redis_url, data_dir)
     try:
         chunk, horse = wait_paused(conn)
         os.kill(horse, signal.SIGKILL)
@@ -92,12 +92,14 @@ def test_work_horse_sigkilled_mid_chunk(api_factory, redis_url, reference_label)
     assert _chunk_job(conn, label_id, chunk).retries_left == 2
 
 
-def test_warm_shutdown_finishes_the_current_chunk(api_factory, redis_url, reference_label):
+def test_warm_shutdown_finishes_the_current_chunk(
+    api_factory, redis_url, reference_label, data_dir
+):
     """SIGTERM: the worker finishes its chunk and exits; the rest waits in the queue."""
     conn = Redis.from_url(redis_url)
     api = api_factory(redis_url)
     label_id = api.post("/v1/labels", json=SMALL_SCENE).json()["id"]
-    sup = start_supervisor(redis_url)
+    sup = start_supervisor(redis_url, data_dir)
     chunk, _ = wait_paused(conn)
     sup.send_signal(signal.SIGTERM)
     assert sup.wait(timeout=60) == 0
@@ -105,18 +107,20 @@ def test_warm_shutdown_finishes_the_current_chunk(api_factory, redis_url, refere
     assert [m.decode() for m in conn.smembers(f"{key}:done")] == [chunk], "chunk finished"
     assert _chunk_job(conn, label_id, chunk).get_status().value == "finished"
     assert api.get(f"/v1/labels/{label_id}").json()["status"] == "started"
-    for proc in start_burst(redis_url):
+    for proc in start_burst(redis_url, data_dir):
         assert proc.wait(timeout=120) == 0
     _assert_complete_once(conn, label_id, wait_label(api, label_id), reference_label)
 
 
-def test_cold_shutdown_requeues_the_interrupted_chunk(api_factory, redis_url, reference_label):
+def test_cold_shutdown_requeues_the_interrupted_chunk(
+    api_factory, redis_url, reference_label, data_dir
+):
     """Two signals: the supervisor kills each worker with its work-horse at once; the
     interrupted chunk is abandoned, and the next worker's start-up recovery retries it."""
     conn = Redis.from_url(redis_url)
     api = api_factory(redis_url)
     label_id = api.post("/v1/labels", json=SMALL_SCENE).json()["id"]
-    sup = start_supervisor(redis_url)
+    sup = start_supervisor(redis_url, data_dir)
     chunk, horse = wait_paused(conn)
     sup.send_signal(signal.SIGTERM)
     time.sleep(0.3)
@@ -126,7 +130,7 @@ def test_cold_shutdown_requeues_the_interrupted_chunk(api_factory, redis_url, re
     assert _chunk_job(conn, label_id, chunk).get_status().value == "started"  # abandoned
     with pytest.raises(ProcessLookupError):
         os.kill(horse, 0)
-    for proc in start_burst(redis_url):
+    for proc in start_burst(redis_url, data_dir):
         assert proc.wait(timeout=120) == 0
     _assert_complete_once(conn, label_id, wait_label(api, label_id), reference_label)
 
@@ -137,7 +141,7 @@ def test_chunk_failing_every_retry_fails_the_label(api_factory, redis_url, data_
     conn = Redis.from_url(redis_url)
     api = api_factory(redis_url)
     label_id = api.post("/v1/labels", json=SMALL_SCENE).json()["id"]
-    for proc in start_burst(redis_url, ERS_TEST_FAIL_CHUNK="r002-003"):
+    for proc in start_burst(redis_url, data_dir, ERS_TEST_FAIL_CHUNK="r002-003"):
         assert proc.wait(timeout=120) == 0
     doc = wait_label(api, label_id, timeout_s=10)
     assert doc["status"] == "failed", doc

@@ -119,11 +119,27 @@ def make_settings(data_dir: Path, datasets_dir: Path, **overrides: Any) -> Setti
     return Settings(**values)
 
 
-def run_workers(redis_url: str, n: int = 2, timeout_s: float = 180.0) -> None:
-    """Run ``n`` real RQ workers (worker.run_burst, fork per job) in child processes
-    until the queue is empty."""
+def store_env(data_dir: Path, datasets_dir: Path | None = None) -> dict[str, str]:
+    """The environment of a store-side worker: its own data dir (and datasets)."""
     env = dict(os.environ)
     env.setdefault("ERS_CACHE_DIR", str(REPO / ".cache" / "ers"))
+    env["ERS_DATA_DIR"] = str(data_dir)
+    if datasets_dir is not None:
+        env["ERS_DATASETS_DIR"] = str(datasets_dir)
+    return env
+
+
+def run_workers(
+    redis_url: str,
+    n: int = 2,
+    timeout_s: float = 180.0,
+    *,
+    data_dir: Path,
+    datasets_dir: Path | None = None,
+) -> None:
+    """Run ``n`` real RQ workers (worker.run_burst: both queues, fork per job) in child
+    processes until the queues are empty; store-side jobs write into ``data_dir``."""
+    env = store_env(data_dir, datasets_dir)
     code = "import sys; from worker import run_burst; run_burst(sys.argv[1])"
     procs = [
         subprocess.Popen([sys.executable, "-c", code, redis_url], cwd=REPO, env=env)
@@ -139,10 +155,11 @@ def run_workers(redis_url: str, n: int = 2, timeout_s: float = 180.0) -> None:
         assert proc.returncode == 0
 
 
-def start_workers(redis_url: str, n: int = 2) -> list[subprocess.Popen[bytes]]:
+def start_workers(
+    redis_url: str, n: int = 2, *, data_dir: Path, datasets_dir: Path | None = None
+) -> list[subprocess.Popen[bytes]]:
     """Like :func:`run_workers` but returns at once (the caller waits)."""
-    env = dict(os.environ)
-    env.setdefault("ERS_CACHE_DIR", str(REPO / ".cache" / "ers"))
+    env = store_env(data_dir, datasets_dir)
     code = "import sys; from worker import run_burst; run_burst(sys.argv[1])"
     return [
         subprocess.Popen([sys.executable, "-c", code, redis_url], cwd=REPO, env=env)

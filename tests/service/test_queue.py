@@ -46,7 +46,7 @@ def test_label_progress_result_and_dataset_store(
     assert first["status"] == "queued"
     assert first["progress"] == {"cells_done": 0, "cells_total": 16, "fraction": 0.0}
 
-    procs = start_workers(redis_url, n=2)
+    procs = start_workers(redis_url, n=2, data_dir=data_dir, datasets_dir=datasets_dir)
     seen: list[tuple[str, int]] = []
     deadline = time.monotonic() + 240
     try:
@@ -89,7 +89,7 @@ def test_label_progress_result_and_dataset_store(
     from rq import Queue
     from rq.serializers import JSONSerializer
 
-    Queue(settings.queue_name, connection=conn, serializer=JSONSerializer).enqueue(
+    Queue(settings.label_queue, connection=conn, serializer=JSONSerializer).enqueue(
         "worker.jobs.label_chunk",
         args=(
             label_id,
@@ -99,7 +99,7 @@ def test_label_progress_result_and_dataset_store(
             {"meta": key, "chunks": f"{key}:chunks", "done": f"{key}:done"},
         ),
     )
-    run_workers(redis_url, n=1)
+    run_workers(redis_url, n=1, data_dir=data_dir, datasets_dir=datasets_dir)
     assert conn.hgetall(f"{key}:chunks") == before
     assert conn.scard(f"{key}:done") == 2
     assert api.get(f"/v1/labels/{label_id}").json()["progress"]["cells_done"] == 16
@@ -114,7 +114,7 @@ def test_failed_chunk_fails_the_label_with_the_reason(
     monkeypatch.setattr(service.queue, "chunk_rows", lambda ny, n: [[0, 1], [7]])
     api = client(data_dir, datasets_dir, redis_url)
     label_id = api.post("/v1/labels", json=SMALL_SCENE).json()["id"]
-    run_workers(redis_url, n=1)
+    run_workers(redis_url, n=1, data_dir=data_dir, datasets_dir=datasets_dir)
     doc = api.get(f"/v1/labels/{label_id}").json()
     assert doc["status"] == "failed", doc
     assert "chunk r007-007 failed" in doc["error"]
@@ -133,7 +133,7 @@ def test_retrain_activates_a_new_model_that_estimates_report(
     assert r.status_code == 202, r.text
     job_id = r.json()["id"]
     assert api.get(f"/v1/jobs/{job_id}").json()["status"] == "queued"
-    run_workers(redis_url, n=1)
+    run_workers(redis_url, n=1, data_dir=data_dir, datasets_dir=datasets_dir)
     job = api.get(f"/v1/jobs/{job_id}").json()
     assert job["status"] == "finished", job
     version = job["result"]["version"]
@@ -150,7 +150,7 @@ def test_retrain_activates_a_new_model_that_estimates_report(
     posted = api.post("/v1/admin/retrain", headers=admin())
     job_id = posted.json()["id"]
     assert posted.headers["location"] == f"/v1/jobs/{job_id}"
-    run_workers(redis_url, n=1)
+    run_workers(redis_url, n=1, data_dir=data_dir, datasets_dir=datasets_dir)
     job = api.get(f"/v1/jobs/{job_id}").json()
     assert job["status"] == "finished" and job["result"]["activated"] is True, job
     new = job["result"]["version"]
@@ -162,7 +162,7 @@ def test_retrain_failure_is_reported(tmp_path: Path, redis_url: str):
     empty.mkdir()
     api = client(tmp_path / "data", empty, redis_url)
     job_id = api.post("/v1/admin/retrain", headers=admin()).json()["id"]
-    run_workers(redis_url, n=1)
+    run_workers(redis_url, n=1, data_dir=tmp_path / "data", datasets_dir=empty)
     job = api.get(f"/v1/jobs/{job_id}").json()
     assert job["status"] == "failed"
     assert "no training data" in job["error"]
@@ -211,7 +211,7 @@ def test_a_small_label_posted_after_a_big_one_is_not_held_behind_its_merge(
     small_scene = {**SMALL_SCENE, "grid": {**SMALL_SCENE["grid"], "y_max": -0.15, "ny": 1}}
     big = api.post("/v1/labels", json=big_scene).json()["id"]
     small = api.post("/v1/labels", json=small_scene).json()["id"]
-    run_workers(redis_url, n=1)
+    run_workers(redis_url, n=1, data_dir=data_dir, datasets_dir=datasets_dir)
     conn = Redis.from_url(redis_url)
     assert api.get(f"/v1/labels/{big}").json()["status"] == "finished"
     assert api.get(f"/v1/labels/{small}").json()["status"] == "finished"

@@ -49,7 +49,9 @@ def served(
 ) -> Iterator[tuple[str, Path]]:
     data = tmp_path_factory.mktemp("web") / "data"
     shutil.copytree(model_template, data)
-    proc, url = start_serve(data, datasets_dir, processes=2, ERS_ADMIN_TOKEN=ADMIN_TOKEN)
+    proc, url = start_serve(
+        data, datasets_dir, processes=2, ERS_ADMIN_TOKEN=ADMIN_TOKEN, ERS_RETRAIN_TREES="10"
+    )
     try:
         yield url, data
     finally:
@@ -303,6 +305,17 @@ def test_admin_token_wrong_then_right(page: Page) -> None:
     assert p.evaluate("() => sessionStorage.getItem('ers.adminToken')") == ADMIN_TOKEN
     assert p.evaluate("() => localStorage.length") == 0
     assert ADMIN_TOKEN not in p.url
+    # retrain with progress, then the new version is listed
+    rows = p.locator("#models tbody tr").count()
+    p.click("#retrain")
+    p.wait_for_function(
+        "() => /^retrain(ed|ing failed)/"
+        ".test(document.getElementById('retrain-status').textContent)",
+        timeout=180_000,
+    )
+    page.shot("retrained")
+    assert p.locator("#retrain-status").inner_text().startswith("retrained:")
+    p.wait_for_function(f"() => document.querySelectorAll('#models tbody tr').length > {rows}")
 
 
 def test_redis_down_shows_the_banner(page: Page, served: tuple[str, Path]) -> None:

@@ -929,7 +929,11 @@ $("retrain").addEventListener("click", async () => {
       out.textContent = `retraining: ${job.status}${job.progress ? `, ${job.progress}` : ""}`;
       if (job.status === "finished" || job.status === "failed") {
         if (job.status === "failed") out.textContent = `retraining failed: ${job.error}`;
-        else out.textContent = `retrained: ${JSON.stringify(job.result)}`;
+        else {
+          const r = job.result || {};
+          const are = r.metrics && typeof r.metrics.mean_are === "number" ? `, ARE ${r.metrics.mean_are.toFixed(4)}` : "";
+          out.textContent = `retrained: ${r.version}${are}, ${r.activated ? "activated" : "not activated"} (${r.reason}), ${r.seconds} s`;
+        }
         break;
       }
       await sleep(1000);
