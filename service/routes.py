@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hmac
 import json
+from pathlib import Path
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, Depends, Header, Request, Response, Security, status
@@ -38,6 +39,7 @@ from service.schemas import (
     LabelState,
     LabelStatus,
     LabelSummary,
+    ModelFields,
     ModelInfo,
     ModelList,
     RetrainRequest,
@@ -171,7 +173,8 @@ def wants_png(accept: str | None) -> bool:
             json_q = max(json_q, q * 0.99)
     if png_q <= 0.0 and json_q <= 0.0:
         raise NotAcceptable(
-            f"this route answers application/json or image/png, not {accept.strip()[:100]!r}"
+            f"this route answers application/json or image/png, not {accept.strip()[:100]!r}",
+            headers=VARY,
         )
     return png_q > json_q
 
@@ -231,6 +234,32 @@ def estimate(
     accept: Annotated[str | None, Header()] = None,
 ) -> Response:
     png = wants_png(accept)  # 406 before any work when neither format is acceptable
+    return _estimate(state, body, png)
+
+
+@router.post(
+    "/v1/estimate/png",
+    name="estimate_png",
+    tags=["estimate"],
+    dependencies=[JsonBody],
+    response_class=Response,
+    responses={
+        200: {
+            "content": {PNG: {"schema": {"type": "string", "format": "binary"}}},
+            "description": "the heatmap of the estimate (ERS, candidates, recommended base, "
+            "obstacles and table), whatever the Accept header says",
+        },
+        **JSON_BODY_ERRORS,
+        422: _err("invalid scene; `errors` names each field"),
+        503: _err("no active model"),
+    },
+    summary="The estimate as a PNG heatmap (for clients generated from this document)",
+)
+def estimate_png(state: StateDep, body: Annotated[EstimateRequest, Body()]) -> Response:
+    return _estimate(state, body, png=True)
+
+
+def _estimate(state: ServiceState, body: EstimateRequest, png: bool) -> Response:
     model = state.models.current()
     media = PNG if png else JSON
     key = state.responses.key(model.manifest.version, media, body.model_dump_json())
@@ -334,6 +363,9 @@ def get_label(jobs: JobsDep, label_id: str) -> LabelStatus:
     return jobs.label_status(label_id)
 
 
+DEFAULT_RETRAIN = RetrainRequest()
+
+
 # --- jobs and models --------------------------------------------------------------------
 @router.post(
     "/v1/admin/retrain",
@@ -346,9 +378,13 @@ def get_label(jobs: JobsDep, label_id: str) -> LabelStatus:
     summary="Queue retraining on the datasets plus the labels store",
 )
 def retrain(
-    jobs: JobsDep, response: Response, body: Annotated[RetrainRequest | None, Body()] = None
+    jobs: JobsDep,
+    response: Response,
+    # optional, but not nullable: a RetrainRequest or no body at all (generated clients
+    # then omit it instead of sending null)
+    body: Annotated[RetrainRequest, Body()] = DEFAULT_RETRAIN,
 ) -> JobAccepted:
-    activation = body.activation if body is not None else "if_not_worse"
+    activation = body.activation
     job_id = jobs.submit_retrain(activation)
     response.headers["Location"] = f"/v1/jobs/{job_id}"
     return JobAccepted(id=job_id, status="queued")
@@ -366,6 +402,21 @@ def get_job(jobs: JobsDep, job_id: str) -> JobInfo:
     return jobs.job_info(job_id)
 
 
+#: Manifest fields whose keys are dataset folders (absolute paths on the training host).
+_DATASET_KEYS = ("training_datasets", "evaluation_dataset")
+
+
+def public_fields(fields: dict[str, Any]) -> dict[str, Any]:
+    """A manifest's fields without the training host's absolute paths: dataset folders
+    are named by their last two path components (e.g. ``datasets/train``)."""
+    out = dict(fields)
+    for key in _DATASET_KEYS:
+        value = out.get(key)
+        if isinstance(value, dict):
+            out[key] = {"/".join(Path(k).parts[-2:]): v for k, v in value.items()}
+    return out
+
+
 def _model_info(manifest: Manifest, active: str | None) -> ModelInfo:
     return ModelInfo(
         version=manifest.version,
@@ -374,7 +425,7 @@ def _model_info(manifest: Manifest, active: str | None) -> ModelInfo:
         sha256=manifest.sha256,
         size_bytes=manifest.size_bytes,
         active=manifest.version == active,
-        fields=dict(manifest.fields),
+        fields=ModelFields.model_validate(public_fields(dict(manifest.fields))),
     )
 
 

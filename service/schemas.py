@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from enum import StrEnum
-from typing import Annotated, Any
+from typing import Annotated
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 from pydantic_core import PydanticCustomError
@@ -159,13 +159,54 @@ class Progress(BaseModel):
     fraction: float
 
 
+class ApproachDirection(BaseModel):
+    bit: int = Field(description="bit of this direction in `mask`")
+    name: str = Field(description="e.g. -x-y-z: the components of the approach vector")
+    vector: list[float] = Field(description="unit approach vector (x, y, z) in the scene frame")
+
+
+class LabelProvenance(BaseModel):
+    """How the label was made (more keys may appear)."""
+
+    model_config = ConfigDict(extra="allow")
+
+    code_version: str
+    labeller_version: str
+    arm_model_hash: str | None = Field(default=None, description="sha256 of the arm (URDF)")
+    seed: int | None = Field(default=None, description="planner seed")
+    scene_digest: str | None = Field(default=None, description="sha256 of the scene JSON")
+    budget: dict[str, float] = Field(
+        default_factory=dict, description="planner budget (counts, rad)"
+    )
+    stats: dict[str, int] = Field(
+        default_factory=dict, description="counters of the search (cells, checks, ...)"
+    )
+    seconds: float | None = Field(default=None, description="wall time of the labelling (s)")
+
+
+class ExactLabel(BaseModel):
+    """An exact label, as `ers label` writes it (DESIGN section 3)."""
+
+    model_config = ConfigDict(extra="allow")
+
+    scene: Scene = Field(description="the labelled scene, grid included")
+    x: list[float] = Field(description="cell-centre x coordinates (m), nx values")
+    y: list[float] = Field(description="cell-centre y coordinates (m), ny values")
+    ers: list[list[float]] = Field(description="exact ERS = cdgt / normaliser, clipped to 1")
+    cdgt: list[list[int]] = Field(description="approach directions reached per cell, of 17")
+    mask: list[list[int]] = Field(description="per cell, bit k set: direction k reached")
+    normaliser: int = Field(description="the obstacle-free maximum CDGT")
+    directions: list[ApproachDirection]
+    provenance: LabelProvenance
+
+
 class LabelStatus(BaseModel):
     id: str
     status: LabelState
     progress: Progress
     created: str | None = None
     error: str | None = Field(default=None, description="why it failed (status failed)")
-    result: dict[str, Any] | None = Field(
+    result: ExactLabel | None = Field(
         default=None, description="the exact label, as `ers label` writes it (status finished)"
     )
 
@@ -201,6 +242,70 @@ class JobAccepted(BaseModel):
     status: str
 
 
+class EvaluationMetrics(BaseModel):
+    """A model's accuracy on the held-out scenes (DESIGN section 5)."""
+
+    model_config = ConfigDict(extra="allow")
+
+    scenes: int
+    mean_are: float = Field(description="mean over scenes of the average relevant error")
+    are_by_obstacles: dict[str, float] = Field(description="obstacle count -> mean ARE")
+    scenes_by_obstacles: dict[str, int] = Field(description="obstacle count -> scenes")
+    type2_rate: float = Field(description="cells act > 0, est = 0, over P")
+    type3_rate: float = Field(description="cells act = 0, est > 0, over P")
+    pose_success: float = Field(description="scenes whose recommended pose has ERS_act > 0")
+    mean_regret: float = Field(description="mean of max ERS_act - ERS_act at the pose")
+
+
+class ModelMetrics(EvaluationMetrics):
+    baseline: EvaluationMetrics | None = Field(
+        default=None, description="the same metrics of the obstacle-free baseline"
+    )
+
+
+class ModelFields(BaseModel):
+    """What a model version was trained on and how well it did (more keys may appear)."""
+
+    model_config = ConfigDict(extra="allow")
+
+    training_scenes: int | None = None
+    training_examples: int | None = None
+    training_datasets: dict[str, str] = Field(
+        default_factory=dict, description="dataset folder name -> sha256 of its contents"
+    )
+    evaluation_dataset: dict[str, str] = Field(
+        default_factory=dict, description="evaluation folder name -> sha256"
+    )
+    n_estimators: int | None = None
+    feature_set_version: str | None = None
+    feature_names: list[str] = Field(default_factory=list)
+    labeller_versions: list[str] = Field(default_factory=list)
+    metrics: ModelMetrics | None = Field(
+        default=None, description="on the evaluation dataset; null when there was none"
+    )
+
+
+class RetrainResult(BaseModel):
+    version: str = Field(description="the new model version")
+    activated: bool
+    reason: str = Field(description="why it was (not) activated")
+    metrics: ModelMetrics | None
+    seconds: float
+
+
+class LabelJobResult(BaseModel):
+    """The result of one labelling job (a chunk of rows, or the merge)."""
+
+    model_config = ConfigDict(extra="allow")
+
+    label_id: str
+    chunk: str | None = Field(default=None, description="chunk id (chunk jobs)")
+    cells: int | None = None
+    seconds: float | None = None
+    status: str | None = Field(default=None, description="finished or failed (merge jobs)")
+    error: str | None = None
+
+
 class JobInfo(BaseModel):
     id: str
     status: str = Field(description="queued, started, deferred, finished, failed, ...")
@@ -209,7 +314,9 @@ class JobInfo(BaseModel):
     started_at: str | None
     ended_at: str | None
     progress: str | None = None
-    result: Any = None
+    result: RetrainResult | LabelJobResult | None = Field(
+        default=None, description="a retrain's outcome, or a labelling job's (status finished)"
+    )
     error: str | None = None
 
 
@@ -220,7 +327,7 @@ class ModelInfo(BaseModel):
     sha256: str
     size_bytes: int
     active: bool
-    fields: dict[str, Any] = Field(description="training data, features, metrics, ...")
+    fields: ModelFields = Field(description="training data, features, metrics, ...")
 
 
 class ModelList(BaseModel):

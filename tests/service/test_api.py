@@ -369,6 +369,7 @@ def test_operation_ids_are_stable():
     }
     assert ops == {
         "estimate",
+        "estimate_png",
         "create_label",
         "list_labels",
         "get_label",
