@@ -7,6 +7,7 @@ from __future__ import annotations
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from typing import Any
 
 from fastapi import FastAPI
 from fastapi.routing import APIRoute
@@ -14,7 +15,7 @@ from redis import Redis
 
 from model_store import ModelStore
 from model_store.labels import LabelStore
-from service.errors import install_error_handlers
+from service.errors import PROBLEM_JSON, install_error_handlers
 from service.metrics import ServiceMetrics
 from service.middleware import BodyLimitMiddleware, MetricsMiddleware
 from service.model_holder import ModelHolder
@@ -36,6 +37,28 @@ REDIS_TIMEOUT_S = 5.0
 def _operation_id(route: APIRoute) -> str:
     """Stable operation ids: the route's name (set explicitly on every route)."""
     return route.name
+
+
+def _problem_openapi(app: FastAPI) -> dict[str, Any]:
+    """FastAPI's document, with every 4xx/5xx response declared as
+    ``application/problem+json`` (what the error handlers send) instead of JSON."""
+    if app.openapi_schema is None:
+        from fastapi.openapi.utils import get_openapi
+
+        doc = get_openapi(
+            title=app.title,
+            version=app.version,
+            description=app.description,
+            routes=app.routes,
+        )
+        for methods in doc.get("paths", {}).values():
+            for op in methods.values():
+                for status_code, resp in op.get("responses", {}).items():
+                    content = resp.get("content", {})
+                    if str(status_code)[0] in "45" and "application/json" in content:
+                        content[PROBLEM_JSON] = content.pop("application/json")
+        app.openapi_schema = doc
+    return app.openapi_schema
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -94,6 +117,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         generate_unique_id_function=_operation_id,
         lifespan=lifespan,
     )
+    app.openapi = lambda: _problem_openapi(app)  # type: ignore[method-assign]
     app.state.ers = state
     install_error_handlers(app)
     app.include_router(router)

@@ -1,9 +1,14 @@
 """HTTP errors of the service and the one place that maps every error to a response.
 
-Body of every error response::
+Every error response is ``application/problem+json`` (RFC 9457)::
 
-    {"error": "<code>", "detail": "<what went wrong and what to do>",
+    {"type": "urn:ers:problem:<code>", "title": "Unprocessable Content", "status": 422,
+     "detail": "<what went wrong and what to do>",
+     "error": "<code>",                                              # the stable code
      "errors": [{"field": "obstacles.0.size.2", "message": "..."}]}   # 422 only
+
+A body that is not valid JSON names where it broke as ``position`` (characters from the
+start), not as a field.
 
 No stack trace is ever sent: unexpected exceptions are logged with their traceback and
 answered with a plain 500.
@@ -13,6 +18,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Mapping, Sequence
+from http import HTTPStatus
 from typing import Any
 
 from fastapi import FastAPI, Request
@@ -81,28 +87,51 @@ class Unavailable(ServiceError):
 
 
 _HTTP_CODES = {404: "not_found", 405: "method_not_allowed", 413: "payload_too_large"}
+PROBLEM_JSON = "application/problem+json"
+PROBLEM_TYPE_PREFIX = "urn:ers:problem:"
 
 
-def error_body(code: str, detail: str, errors: Sequence[dict[str, str]] | None = None) -> bytes:
-    import json
-
-    doc: dict[str, Any] = {"error": code, "detail": detail}
+def problem(
+    status: int, code: str, detail: str, errors: Sequence[dict[str, Any]] | None = None
+) -> dict[str, Any]:
+    """The RFC 9457 problem document of an error (with our ``error`` code and ``errors``)."""
+    try:
+        title = HTTPStatus(status).phrase
+    except ValueError:
+        title = "Error"
+    doc: dict[str, Any] = {
+        "type": PROBLEM_TYPE_PREFIX + code,
+        "title": title,
+        "status": status,
+        "detail": detail,
+        "error": code,
+    }
     if errors is not None:
         doc["errors"] = list(errors)
-    return json.dumps(doc).encode()
+    return doc
+
+
+def error_body(
+    code: str, detail: str, errors: Sequence[dict[str, Any]] | None = None, status: int = 500
+) -> bytes:
+    import json
+
+    return json.dumps(problem(status, code, detail, errors)).encode()
 
 
 def _response(
     status: int,
     code: str,
     detail: str,
-    errors: Sequence[dict[str, str]] | None = None,
+    errors: Sequence[dict[str, Any]] | None = None,
     headers: Mapping[str, str] | None = None,
 ) -> JSONResponse:
-    content: dict[str, Any] = {"error": code, "detail": detail}
-    if errors is not None:
-        content["errors"] = list(errors)
-    return JSONResponse(content, status_code=status, headers=headers)
+    return JSONResponse(
+        problem(status, code, detail, errors),
+        status_code=status,
+        headers=headers,
+        media_type=PROBLEM_JSON,
+    )
 
 
 def _field_name(loc: Sequence[Any]) -> str:
@@ -112,11 +141,25 @@ def _field_name(loc: Sequence[Any]) -> str:
     return ".".join(str(p) for p in parts) if parts else "(body)"
 
 
-def validation_errors(exc: RequestValidationError) -> list[dict[str, str]]:
-    return [
-        {"field": _field_name(err.get("loc", ())), "message": str(err.get("msg", "invalid"))}
-        for err in exc.errors()
-    ]
+def validation_errors(exc: RequestValidationError) -> list[dict[str, Any]]:
+    out: list[dict[str, Any]] = []
+    for err in exc.errors():
+        loc = list(err.get("loc", ()))
+        if err.get("type") == "json_invalid":
+            # not a field: where the JSON text broke (characters from the start)
+            position = loc[-1] if loc and isinstance(loc[-1], int) else None
+            reason = (err.get("ctx") or {}).get("error") or "invalid JSON"
+            out.append(
+                {
+                    "field": "(body)",
+                    "position": position,
+                    "message": f"the body is not valid JSON: {reason}"
+                    + (f" at character {position}" if position is not None else ""),
+                }
+            )
+            continue
+        out.append({"field": _field_name(loc), "message": str(err.get("msg", "invalid"))})
+    return out
 
 
 def domain_status(exc: ErsError) -> tuple[int, str]:

@@ -339,13 +339,23 @@ class ModelList(BaseModel):
 
 
 class FieldError(BaseModel):
-    field: str = Field(description="dotted path of the offending field, e.g. obstacles.0.size")
+    field: str = Field(
+        description="dotted path of the offending field, e.g. obstacles.0.size; "
+        "(body) when the body as a whole is wrong"
+    )
     message: str
+    position: int | None = Field(
+        default=None, description="a body that is not JSON: the character where it broke"
+    )
 
 
 class ErrorBody(BaseModel):
-    """Body of every error response (see :mod:`service.errors`)."""
+    """Body of every error response, ``application/problem+json`` (RFC 9457; see
+    :mod:`service.errors`)."""
 
+    type: str = Field(description="urn:ers:problem:<error>, a URI naming the problem type")
+    title: str = Field(description="the HTTP status phrase")
+    status: int = Field(description="the HTTP status code")
     error: str = Field(description="stable error code, e.g. invalid_request, not_found")
     detail: str = Field(description="what went wrong and what to do")
     errors: list[FieldError] | None = Field(default=None, description="422 only")

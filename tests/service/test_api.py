@@ -156,10 +156,27 @@ def test_unexpected_error_gives_500_without_trace(api: TestClient, monkeypatch):
     r = api.post("/v1/estimate", json=scene())
     assert r.status_code == 500
     assert r.json() == {
+        "type": "urn:ers:problem:internal_error",
+        "title": "Internal Server Error",
+        "status": 500,
         "error": "internal_error",
         "detail": "internal server error; see the service log",
     }
+    assert r.headers["content-type"] == "application/problem+json"
     assert "Traceback" not in r.text and "secret" not in r.text
+
+
+def test_a_body_that_is_not_json_names_the_position_not_a_field(api: TestClient):
+    r = api.post(
+        "/v1/estimate", content=b'{"obstacles": [}', headers={"content-type": "application/json"}
+    )
+    assert r.status_code == 422
+    assert r.headers["content-type"] == "application/problem+json"
+    doc = r.json()
+    assert doc["status"] == 422 and doc["type"] == "urn:ers:problem:invalid_request"
+    [err] = doc["errors"]
+    assert err["field"] == "(body)" and err["position"] == 15
+    assert "not valid JSON" in err["message"] and "character 15" in err["message"]
 
 
 # --- models and hot reload --------------------------------------------------------------
