@@ -81,6 +81,11 @@ class UnsupportedMediaType(ServiceError):
     code = "unsupported_media_type"
 
 
+class TooManyRequests(ServiceError):
+    status_code = 429
+    code = "too_many_requests"
+
+
 class Unavailable(ServiceError):
     status_code = 503
     code = "unavailable"

@@ -29,7 +29,7 @@ from rq.serializers import JSONSerializer
 
 from ers.scene import Scene
 from model_store.labels import LabelNotFound, LabelStore, is_label_id, new_label_id
-from service.errors import NotFound
+from service.errors import Conflict, NotFound, TooManyRequests
 from service.metrics import ServiceMetrics
 from service.schemas import ExactLabel, JobInfo, LabelState, LabelStatus, Progress
 from service.settings import Settings
@@ -38,7 +38,13 @@ LABEL_CHUNK_FUNC = "worker.jobs.label_chunk"
 LABEL_AGGREGATE_FUNC = "worker.jobs.aggregate_label"
 RETRAIN_FUNC = "worker.jobs.retrain"
 CHUNK_RETRIES = 3
+#: Seconds a client refused by backpressure is asked to wait (Retry-After).
+BACKPRESSURE_RETRY_S = 30
+CHUNK_JOB_RE = re.compile(r"^label-([0-9a-f]{32})-(r\d{3}-\d{3})$")
+_TERMINAL = (LabelState.FINISHED.value, LabelState.FAILED.value, LabelState.CANCELLED.value)
 JOB_ID_RE = re.compile(r"^[A-Za-z0-9_-]{1,128}$")
+#: How long a cancelled label's Redis keys live (s), like a finished one's.
+LABEL_KEYS_TTL_S = 7 * 24 * 3600
 #: The extra keys a stored label document has beside ``LabelResult.to_json()``.
 _STORE_ONLY_KEYS = ("label_id", "created", "obstacle_count")
 
@@ -82,8 +88,36 @@ class JobQueue:
         self.store_queue = Queue(settings.store_queue, connection=redis, serializer=JSONSerializer)
 
     # ------------------------------------------------------------------ labelling
+    def queued_cells(self) -> int:
+        """Cells of the chunk jobs waiting in the label queue (not yet started)."""
+        by_label: dict[str, list[str]] = {}
+        for job_id in self.label_queue.get_job_ids():
+            m = CHUNK_JOB_RE.match(job_id)
+            if m:
+                by_label.setdefault(m.group(1), []).append(m.group(2))
+        if not by_label:
+            return 0
+        pipe = self.redis.pipeline(transaction=False)
+        for label_id in by_label:
+            pipe.hget(label_keys(label_id)["meta"], "chunk_cells")
+        total = 0
+        for (_label_id, chunks), raw in zip(by_label.items(), pipe.execute(), strict=True):
+            cells: dict[str, int] = json.loads(_text(raw)) if raw else {}
+            total += sum(cells.get(cid, 0) for cid in chunks)
+        return total
+
     def submit_label(self, scene: Scene) -> str:
         s = self.settings
+        new_cells = scene.grid.nx * scene.grid.ny
+        waiting = self.queued_cells()
+        if waiting + new_cells > s.max_queued_cells:
+            raise TooManyRequests(
+                f"{waiting} cells are already waiting to be labelled and this scene adds "
+                f"{new_cells}: more than the limit of {s.max_queued_cells} "
+                f"(ERS_MAX_QUEUED_CELLS). Nothing was queued; retry in "
+                f"{BACKPRESSURE_RETRY_S} s or when the queue has drained.",
+                headers={"Retry-After": str(BACKPRESSURE_RETRY_S)},
+            )
         label_id = new_label_id()
         keys = label_keys(label_id)
         scene_json = scene.canonical_json()
@@ -149,7 +183,7 @@ class JobQueue:
         done = sum(chunk_cells.get(cid, 0) for cid in done_ids)
         status = meta.get("status", LabelState.QUEUED.value)
         error = meta.get("error") or None
-        if status not in (LabelState.FINISHED.value, LabelState.FAILED.value):
+        if status not in _TERMINAL:
             agg_error = self._aggregate_failure(meta.get("aggregate_job", ""))
             if agg_error is not None:
                 status, error = LabelState.FAILED.value, agg_error
@@ -171,6 +205,52 @@ class JobQueue:
             error=error,
             result=None if result is None else ExactLabel.model_validate(result),
         )
+
+    def cancel_label(self, label_id: str) -> LabelStatus:
+        """Cancel a queued or started label: its waiting jobs leave the queue, a chunk
+        being planned is stopped, the merge never runs. 409 when it already ended."""
+        current = self.label_status(label_id)  # 404 when unknown
+        if current.status == LabelState.CANCELLED:
+            return current
+        if current.status in (LabelState.FINISHED, LabelState.FAILED):
+            raise Conflict(
+                f"label {label_id} already {current.status.value}: there is nothing to cancel"
+            )
+        keys = label_keys(label_id)
+        self.redis.hset(
+            keys["meta"],
+            mapping={
+                "status": LabelState.CANCELLED.value,
+                "error": "cancelled by a client",
+                "finished_at": datetime.now(UTC).isoformat(timespec="seconds"),
+            },
+        )
+        meta = {_text(k): _text(v) for k, v in self.redis.hgetall(keys["meta"]).items()}
+        job_ids = [f"label-{label_id}-{cid}" for cid in json.loads(meta.get("chunk_cells", "{}"))]
+        job_ids.append(meta.get("aggregate_job") or f"label-{label_id}-aggregate")
+        for job_id in job_ids:
+            self._cancel_job(job_id)
+        for key in keys.values():
+            self.redis.expire(key, LABEL_KEYS_TTL_S)
+        self.metrics.jobs_enqueued.labels("label_cancel").inc()
+        return self.label_status(label_id)
+
+    def _cancel_job(self, job_id: str) -> None:
+        from rq.command import send_stop_job_command
+        from rq.exceptions import InvalidJobOperation
+
+        try:
+            job = Job.fetch(job_id, connection=self.redis, serializer=JSONSerializer)
+        except NoSuchJobError:
+            return
+        status = job.get_status()
+        try:
+            if status == JobStatus.STARTED:
+                send_stop_job_command(self.redis, job_id, serializer=JSONSerializer)
+            elif status in (JobStatus.QUEUED, JobStatus.DEFERRED, JobStatus.SCHEDULED):
+                job.cancel()
+        except InvalidJobOperation:
+            pass  # it ended meanwhile, or was cancelled already
 
     def _aggregate_failure(self, job_id: str) -> str | None:
         if not job_id:

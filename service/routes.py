@@ -309,6 +309,7 @@ def _estimate(state: ServiceState, body: EstimateRequest, png: bool) -> Response
         202: {"headers": {"Location": LOCATION_HEADER}},
         401: _err("ERS_LABEL_TOKEN is set and X-Label-Token is missing"),
         403: _err("X-Label-Token is wrong"),
+        429: _err("more than ERS_MAX_QUEUED_CELLS cells would wait; see Retry-After"),
     },
     summary="Queue a scene for exact labelling on the workers",
     # the label token is needed only when the service sets one: no credential also works
@@ -333,6 +334,27 @@ def create_label(
     label_id = jobs.submit_label(scene)
     response.headers["Location"] = f"/v1/labels/{label_id}"
     return LabelAccepted(id=label_id, status=LabelState.QUEUED)
+
+
+@router.delete(
+    "/v1/labels/{label_id}",
+    name="cancel_label",
+    tags=["labels"],
+    dependencies=[LabelToken],
+    response_model=LabelStatus,
+    responses={
+        **QUEUE_ERRORS,
+        401: _err("ERS_LABEL_TOKEN is set and X-Label-Token is missing"),
+        403: _err("X-Label-Token is wrong"),
+        404: _err("unknown label id"),
+        409: _err("the label already finished or failed"),
+    },
+    summary="Cancel a queued or started label (its chunks leave the queue, a running "
+    "one is stopped); cancelling twice is a no-op",
+    openapi_extra={"security": [{}]},
+)
+def cancel_label(jobs: JobsDep, label_id: str) -> LabelStatus:
+    return jobs.cancel_label(label_id)
 
 
 @router.get(

@@ -146,6 +146,7 @@ class LabelState(StrEnum):
     STARTED = "started"
     FINISHED = "finished"
     FAILED = "failed"
+    CANCELLED = "cancelled"
 
 
 class LabelAccepted(BaseModel):

@@ -53,6 +53,9 @@ class Settings(BaseSettings):
         missing, 403 wrong); unset, labelling is open to anyone who reaches the API.
     max_label_cells:
         Most grid cells one label request may ask for (422 naming ``grid`` beyond).
+    max_queued_cells:
+        Backpressure: a label that would make more cells than this wait in the label
+        queue is refused with 429 and ``Retry-After`` (nothing is enqueued).
     verify_processes, verify_timeout_s:
         Processes per API process that plan ``verify`` candidates exactly (0: off), and
         how long a request waits for them (s). See :mod:`service.verifier`.
@@ -85,6 +88,7 @@ class Settings(BaseSettings):
     retrain_trees: Annotated[int, Field(ge=1, le=2000)] = DEFAULT_RETRAIN_TREES
     label_token: SecretStr | None = None
     max_label_cells: Annotated[int, Field(ge=1, le=40_000)] = 10_000
+    max_queued_cells: Annotated[int, Field(ge=1, le=100_000_000)] = 200_000
     verify_processes: Annotated[int, Field(ge=0, le=16)] = 2
     verify_timeout_s: Annotated[float, Field(ge=1.0, le=600.0)] = 30.0
     estimate_cache_entries: Annotated[int, Field(ge=0, le=100_000)] = 256

@@ -101,7 +101,7 @@ class Label(_Model):
     """An exact labelling job; ``result`` is the label document once ``finished``."""
 
     id: str
-    status: str  # queued, started, finished, failed
+    status: str  # queued, started, finished, failed, cancelled
     progress: Progress | None = None
     created: str | None = None
     error: str | None = None
@@ -109,7 +109,7 @@ class Label(_Model):
 
     @property
     def done(self) -> bool:
-        return self.status in ("finished", "failed")
+        return self.status in ("finished", "failed", "cancelled")
 
 
 class LabelSummary(_Model):

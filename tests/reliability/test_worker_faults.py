@@ -12,6 +12,7 @@ from __future__ import annotations
 import os
 import signal
 import time
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -151,3 +152,38 @@ def test_chunk_failing_every_retry_fails_the_label(api_factory, redis_url, data_
     job = _chunk_job(conn, label_id, "r002-003")
     assert job.get_status().value == "failed" and job.retries_left == 0
     assert LabelStore(data_dir / "labels").ids() == []
+
+
+def test_cancelling_a_started_label_stops_its_running_chunk(api_factory, redis_url, data_dir):
+    """DELETE while a chunk is being planned: the work-horse is stopped, the other chunk
+    and the merge never run, nothing is stored, and the worker goes on with other work."""
+    conn = Redis.from_url(redis_url)
+    api = api_factory(redis_url)
+    label_id = api.post("/v1/labels", json=SMALL_SCENE).json()["id"]
+    sup = start_supervisor(redis_url, data_dir, pause_s=8.0)
+    try:
+        chunk, horse = wait_paused(conn)
+        assert api.get(f"/v1/labels/{label_id}").json()["status"] == "started"
+        r = api.delete(f"/v1/labels/{label_id}")
+        assert r.status_code == 200 and r.json()["status"] == "cancelled", r.text
+        deadline = time.monotonic() + 20
+        while _alive(horse):
+            assert time.monotonic() < deadline, "the running chunk was not stopped"
+            time.sleep(0.1)
+        assert conn.hlen(f"ers:label:{label_id}:chunks") == 0, "the stopped chunk stored"
+        # the worker is still serving: a new label is labelled to the end
+        other = api.post("/v1/labels", json=SMALL_SCENE).json()["id"]
+        doc = wait_label(api, other)
+        assert doc["status"] == "finished", doc
+    finally:
+        stop(sup)
+    assert api.get(f"/v1/labels/{label_id}").json()["status"] == "cancelled"
+    assert LabelStore(data_dir / "labels").ids() == [other]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"

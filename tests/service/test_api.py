@@ -388,6 +388,7 @@ def test_operation_ids_are_stable():
         "estimate",
         "estimate_png",
         "create_label",
+        "cancel_label",
         "list_labels",
         "get_label",
         "retrain",

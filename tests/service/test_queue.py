@@ -226,3 +226,47 @@ def test_a_small_label_posted_after_a_big_one_is_not_held_behind_its_merge(
     for chunk in small_chunks:
         assert chunk.started_at is not None and big_merge.ended_at <= chunk.started_at
     conn.flushdb()
+
+
+def test_cancelling_a_queued_label_empties_the_queue_and_stores_nothing(
+    data_dir: Path, datasets_dir: Path, redis_url: str
+):
+    api = client(data_dir, datasets_dir, redis_url)
+    label_id = api.post("/v1/labels", json=SMALL_SCENE).json()["id"]
+    other = api.post("/v1/labels", json=SMALL_SCENE).json()["id"]
+    jobs = api.app.state.ers.jobs
+    assert jobs.queued_cells() == 32
+    r = api.delete(f"/v1/labels/{label_id}")
+    assert r.status_code == 200, r.text
+    assert r.json()["status"] == "cancelled" and "cancelled" in r.json()["error"]
+    assert jobs.queued_cells() == 16, "only the other label's chunks still wait"
+    # cancelling twice is a no-op
+    assert api.delete(f"/v1/labels/{label_id}").json()["status"] == "cancelled"
+    run_workers(redis_url, n=1, data_dir=data_dir, datasets_dir=datasets_dir)
+    assert api.get(f"/v1/labels/{label_id}").json()["status"] == "cancelled"
+    assert api.get(f"/v1/labels/{other}").json()["status"] == "finished"
+    assert LabelStore(data_dir / "labels").ids() == [other]
+    # a finished label cannot be cancelled, and stays as it was
+    stored = (data_dir / "labels" / f"{other}.json").read_bytes()
+    r = api.delete(f"/v1/labels/{other}")
+    assert r.status_code == 409 and "already finished" in r.json()["detail"]
+    assert (data_dir / "labels" / f"{other}.json").read_bytes() == stored
+    assert api.delete(f"/v1/labels/{'0' * 32}").status_code == 404
+
+
+def test_backpressure_refuses_a_label_when_too_many_cells_wait(
+    data_dir: Path, datasets_dir: Path, redis_url: str
+):
+    api = client(data_dir, datasets_dir, redis_url, max_queued_cells=20)
+    first = api.post("/v1/labels", json=SMALL_SCENE)
+    assert first.status_code == 202
+    conn = Redis.from_url(redis_url)
+    keys_before = sorted(conn.keys("*"))
+    r = api.post("/v1/labels", json=SMALL_SCENE)
+    assert r.status_code == 429, r.text
+    assert r.headers["retry-after"] == "30"
+    assert "ERS_MAX_QUEUED_CELLS" in r.json()["detail"] and "16 cells" in r.json()["detail"]
+    assert sorted(conn.keys("*")) == keys_before, "nothing was queued"
+    # once the first is cancelled (or done), there is room again
+    api.delete(f"/v1/labels/{first.json()['id']}")
+    assert api.post("/v1/labels", json=SMALL_SCENE).status_code == 202
