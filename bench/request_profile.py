@@ -15,7 +15,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-# bench/http.py is named like the standard library's ``http`` package; run as a script
+# bench/http_latency.py is named like the standard library's ``http`` package; run as a script
 # this folder would come first on sys.path and hide it. Keep the folder off the path.
 _HERE = Path(__file__).resolve().parent
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]

@@ -19,6 +19,7 @@ from service.errors import PROBLEM_JSON, install_error_handlers
 from service.metrics import ServiceMetrics
 from service.middleware import BodyLimitMiddleware, MetricsMiddleware
 from service.model_holder import ModelHolder
+from service.pagination import CursorCodec
 from service.queue import JobQueue
 from service.response_cache import ResponseCache
 from service.routes import router
@@ -89,6 +90,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             settings.estimate_cache_entries, settings.estimate_cache_mib * 1024 * 1024
         ),
         verifier=Verifier(settings.verify_processes, settings.verify_timeout_s),
+        cursors=CursorCodec(settings.data_dir / "cursor.key"),
     )
 
     @asynccontextmanager

@@ -7,7 +7,17 @@ import json
 from pathlib import Path
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Body, Depends, Header, Request, Response, Security, status
+from fastapi import (
+    APIRouter,
+    Body,
+    Depends,
+    Header,
+    Query,
+    Request,
+    Response,
+    Security,
+    status,
+)
 from fastapi.exceptions import RequestValidationError
 from fastapi.security import APIKeyHeader
 from pydantic import SecretStr
@@ -26,6 +36,7 @@ from service.errors import (
     Unavailable,
     UnsupportedMediaType,
 )
+from service.pagination import BadCursor
 from service.queue import JobQueue
 from service.schemas import (
     ErrorBody,
@@ -47,6 +58,7 @@ from service.schemas import (
 from service.state import ServiceState
 
 PNG = "image/png"
+MAX_PAGE = 500  # labels per page at most
 JSON = "application/json"
 
 
@@ -362,14 +374,31 @@ def cancel_label(jobs: JobsDep, label_id: str) -> LabelStatus:
     name="list_labels",
     tags=["labels"],
     response_model=LabelList,
-    summary="Labelled scenes in the dataset store",
+    summary="Labelled scenes in the dataset store, oldest first, a page at a time",
 )
-def list_labels(state: StateDep) -> LabelList:
+def list_labels(
+    state: StateDep,
+    limit: Annotated[int, Query(ge=1, le=MAX_PAGE, description="labels per page")] = 100,
+    cursor: Annotated[
+        str | None,
+        Query(max_length=1000, description="`next_cursor` of the previous page (opaque)"),
+    ] = None,
+) -> LabelList:
+    after = None
+    if cursor is not None:
+        try:
+            after = state.cursors.decode(cursor)
+        except BadCursor as exc:
+            raise RequestValidationError(
+                [{"loc": ("query", "cursor"), "msg": str(exc), "type": "bad_cursor"}]
+            ) from None
+    page, more = state.labels.page(limit, after)
     return LabelList(
         labels=[
             LabelSummary(id=s.id, obstacle_count=s.obstacle_count, created=s.created)
-            for s in state.labels.summaries()
-        ]
+            for s in page
+        ],
+        next_cursor=state.cursors.encode(page[-1].created, page[-1].id) if more else None,
     )
 
 

@@ -219,7 +219,10 @@ class LabelSummary(BaseModel):
 
 
 class LabelList(BaseModel):
-    labels: list[LabelSummary]
+    labels: list[LabelSummary] = Field(description="oldest first")
+    next_cursor: str | None = Field(
+        default=None, description="pass as `cursor` for the next page; null on the last page"
+    )
 
 
 # --- jobs and models --------------------------------------------------------------------

@@ -14,6 +14,7 @@ from model_store import ModelStore
 from model_store.labels import LabelStore
 from service.metrics import ServiceMetrics
 from service.model_holder import ModelHolder
+from service.pagination import CursorCodec
 from service.queue import JobQueue
 from service.response_cache import ResponseCache
 from service.settings import Settings
@@ -33,3 +34,4 @@ class ServiceState:
     jobs: JobQueue | None
     responses: ResponseCache
     verifier: Verifier
+    cursors: CursorCodec

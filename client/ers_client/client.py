@@ -178,10 +178,17 @@ class ErsClient:
                 raise ErsTimeout(f"label {job.id} not finished after {timeout_s:.0f} s")
             time.sleep(poll_s)
 
-    def labels(self) -> Iterator[LabelSummary]:
-        """The labelled scenes stored by the service (for retraining)."""
-        for doc in self._request("GET", "/v1/labels").json()["labels"]:
-            yield LabelSummary.model_validate(doc)
+    def labels(self, page_size: int = 100) -> Iterator[LabelSummary]:
+        """The labelled scenes stored by the service (for retraining), oldest first,
+        fetched a page at a time (``page_size`` 1..500)."""
+        params: dict[str, Any] = {"limit": page_size}
+        while True:
+            page = self._request("GET", "/v1/labels", params=params).json()
+            for doc in page["labels"]:
+                yield LabelSummary.model_validate(doc)
+            if not page.get("next_cursor"):
+                return
+            params = {"limit": page_size, "cursor": page["next_cursor"]}
 
     # ------------------------------------------------------------------ models
     def models(self) -> ModelList:

@@ -313,7 +313,7 @@ def test_label_validation_and_empty_list(data_dir: Path, datasets_dir: Path, red
     assert r.status_code == 422 and "grid.nx" in r.json()["detail"]
     r = api.post("/v1/labels", json={"top_k": 3})  # estimate-only field
     assert r.status_code == 422 and "top_k" in r.json()["detail"]
-    assert api.get("/v1/labels").json() == {"labels": []}
+    assert api.get("/v1/labels").json() == {"labels": [], "next_cursor": None}
 
 
 def test_queue_routes_without_redis_are_503(api: TestClient):
@@ -480,3 +480,65 @@ def test_a_corrupt_stored_label_is_skipped_not_blamed_on_the_client(
     assert r.status_code == 200, r.text
     assert bad not in {s["id"] for s in r.json()["labels"]}
     assert any(bad in rec.getMessage() for rec in caplog.records)
+
+
+def _store_labels(data_dir: Path, n: int) -> list[str]:
+    from model_store.labels import LabelStore, new_label_id
+
+    store = LabelStore(data_dir / "labels")
+    ids = []
+    for i in range(n):
+        label_id = new_label_id()
+        store.write(label_id, {"scene": {"obstacles": [{}] * (i % 3)}, "ers": [[0.0]]})
+        ids.append(label_id)
+    return ids
+
+
+def test_labels_are_listed_a_page_at_a_time_with_signed_cursors(api: TestClient, data_dir: Path):
+    ids = _store_labels(data_dir, 7)
+    seen: list[str] = []
+    r = api.get("/v1/labels", params={"limit": 3})
+    pages = 1
+    while True:
+        assert r.status_code == 200, r.text
+        doc = r.json()
+        assert len(doc["labels"]) <= 3
+        seen += [s["id"] for s in doc["labels"]]
+        if doc["next_cursor"] is None:
+            break
+        r = api.get("/v1/labels", params={"limit": 3, "cursor": doc["next_cursor"]})
+        pages += 1
+    assert pages == 3 and sorted(seen) == sorted(ids) and len(set(seen)) == 7
+    created = [s["created"] for s in api.get("/v1/labels", params={"limit": 500}).json()["labels"]]
+    assert created == sorted(created), "oldest first"
+    # a cursor that was altered, truncated or made up is refused, not followed
+    cursor = api.get("/v1/labels", params={"limit": 3}).json()["next_cursor"]
+    flipped = cursor[:-2] + ("A" if cursor[-2] != "A" else "B") + cursor[-1]
+    for bad in (flipped, cursor[:-4], "bm90LWEtY3Vyc29y", "%%%"):
+        r = api.get("/v1/labels", params={"cursor": bad})
+        assert r.status_code == 422, (bad, r.text)
+        assert r.json()["errors"][0]["field"] == "query.cursor"
+    for limit in (0, 501, "x"):
+        assert api.get("/v1/labels", params={"limit": limit}).status_code == 422
+
+
+def test_the_label_index_is_rebuilt_when_it_disagrees_with_the_files(
+    api: TestClient, data_dir: Path
+):
+    ids = _store_labels(data_dir, 4)
+    index = data_dir / "labels" / "index.jsonl"
+    listed = lambda: sorted(s["id"] for s in api.get("/v1/labels").json()["labels"])  # noqa: E731
+    assert listed() == sorted(ids)
+    index.unlink()  # lost
+    assert listed() == sorted(ids) and index.exists()
+    (data_dir / "labels" / f"{ids[0]}.json").unlink()  # a file removed by hand
+    assert listed() == sorted(ids[1:])
+    with index.open("a") as f:  # a torn last line (a crash mid-append)
+        f.write('{"id": "')
+    assert listed() == sorted(ids[1:])
+    # an unreadable file is marked skipped in the index: no rebuild at every listing
+    (data_dir / "labels" / f"{'f' * 32}.json").write_text("{not json")
+    assert listed() == sorted(ids[1:])
+    before = index.stat().st_mtime_ns
+    assert listed() == sorted(ids[1:])
+    assert index.stat().st_mtime_ns == before

@@ -1,6 +1,6 @@
 """HTTP benchmark of the service (run by hand; prints figures, asserts nothing).
 
-    .venv/bin/python bench/http.py [--url http://127.0.0.1:8000] [--requests 200]
+    .venv/bin/python bench/http_latency.py [--url http://127.0.0.1:8000] [--requests 200]
                                    [--skip-label] [--skip-estimate] [--data-dir DIR]
 
 1. Latency of ``POST /v1/estimate`` over loopback from one client (httpx, keep-alive):
