@@ -31,7 +31,14 @@ from ers.scene import Scene
 from model_store.labels import LabelNotFound, LabelStore, is_label_id, new_label_id
 from service.errors import Conflict, NotFound, TooManyRequests
 from service.metrics import ServiceMetrics
-from service.schemas import ExactLabel, JobInfo, LabelState, LabelStatus, Progress
+from service.schemas import (
+    ExactLabel,
+    JobInfo,
+    LabelState,
+    LabelStatus,
+    Progress,
+    utc_time,
+)
 from service.settings import Settings
 
 LABEL_CHUNK_FUNC = "worker.jobs.label_chunk"
@@ -56,10 +63,6 @@ def label_keys(label_id: str) -> dict[str, str]:
 
 def chunk_rows(ny: int, rows_per_chunk: int) -> list[list[int]]:
     return [list(range(r, min(r + rows_per_chunk, ny))) for r in range(0, ny, rows_per_chunk)]
-
-
-def _iso(value: datetime | None) -> str | None:
-    return None if value is None else value.replace(tzinfo=value.tzinfo or UTC).isoformat()
 
 
 def _text(value: bytes | str) -> str:
@@ -201,7 +204,7 @@ class JobQueue:
             progress=Progress(
                 cells_done=done, cells_total=total, fraction=round(done / total, 4) if total else 0
             ),
-            created=meta.get("created"),
+            created=utc_time(meta.get("created")),
             error=error,
             result=None if result is None else ExactLabel.model_validate(result),
         )
@@ -279,7 +282,7 @@ class JobQueue:
             id=label_id,
             status=LabelState.FINISHED,
             progress=Progress(cells_done=cells, cells_total=cells, fraction=1.0),
-            created=doc.get("created"),
+            created=utc_time(doc.get("created")),
             result=ExactLabel.model_validate(
                 {k: v for k, v in doc.items() if k not in _STORE_ONLY_KEYS}
             ),
@@ -322,9 +325,9 @@ class JobQueue:
             id=job.id,
             status=status.value,
             function=job.func_name,
-            enqueued_at=_iso(job.enqueued_at),
-            started_at=_iso(job.started_at),
-            ended_at=_iso(job.ended_at),
+            enqueued_at=utc_time(job.enqueued_at),
+            started_at=utc_time(job.started_at),
+            ended_at=utc_time(job.ended_at),
             progress=None if progress is None else str(progress),
             result=result,
             error=error,

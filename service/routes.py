@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hmac
 import json
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -54,11 +55,14 @@ from service.schemas import (
     ModelInfo,
     ModelList,
     RetrainRequest,
+    utc_time,
 )
 from service.state import ServiceState
 
 PNG = "image/png"
 MAX_PAGE = 500  # labels per page at most
+#: Shown for a stored timestamp that cannot be read (never expected; not a 500).
+EPOCH = datetime(1970, 1, 1, tzinfo=UTC)
 JSON = "application/json"
 
 
@@ -395,7 +399,9 @@ def list_labels(
     page, more = state.labels.page(limit, after)
     return LabelList(
         labels=[
-            LabelSummary(id=s.id, obstacle_count=s.obstacle_count, created=s.created)
+            LabelSummary(
+                id=s.id, obstacle_count=s.obstacle_count, created=utc_time(s.created) or EPOCH
+            )
             for s in page
         ],
         next_cursor=state.cursors.encode(page[-1].created, page[-1].id) if more else None,
@@ -472,7 +478,7 @@ def _model_info(manifest: Manifest, active: str | None) -> ModelInfo:
     return ModelInfo(
         version=manifest.version,
         arm=manifest.arm,
-        created=manifest.created,
+        created=utc_time(manifest.created) or EPOCH,
         sha256=manifest.sha256,
         size_bytes=manifest.size_bytes,
         active=manifest.version == active,

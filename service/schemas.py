@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from datetime import UTC, datetime
 from enum import StrEnum
 from typing import Annotated
 
@@ -13,6 +14,20 @@ from ers.estimate.document import DEFAULT_TOP_K
 from ers.estimate.placement import MAX_TOP_K
 from ers.estimate.verification import MAX_VERIFY_TOP_K
 from ers.scene import MAX_POSITION_M, Scene, Vec2
+
+
+def utc_time(value: str | datetime | None) -> datetime | None:
+    """A stored timestamp (ISO 8601 text or a datetime; naive means UTC) as an aware UTC
+    datetime, serialised as RFC 3339; None when absent or unreadable."""
+    if value is None or value == "":
+        return None
+    if isinstance(value, str):
+        try:
+            value = datetime.fromisoformat(value)
+        except ValueError:
+            return None
+    return value.replace(tzinfo=UTC) if value.tzinfo is None else value.astimezone(UTC)
+
 
 # --- estimate ---------------------------------------------------------------------------
 
@@ -205,7 +220,7 @@ class LabelStatus(BaseModel):
     id: str
     status: LabelState
     progress: Progress
-    created: str | None = None
+    created: datetime | None = Field(default=None, description="UTC (RFC 3339)")
     error: str | None = Field(default=None, description="why it failed (status failed)")
     result: ExactLabel | None = Field(
         default=None, description="the exact label, as `ers label` writes it (status finished)"
@@ -215,7 +230,7 @@ class LabelStatus(BaseModel):
 class LabelSummary(BaseModel):
     id: str
     obstacle_count: int
-    created: str
+    created: datetime = Field(description="UTC (RFC 3339)")
 
 
 class LabelList(BaseModel):
@@ -314,9 +329,9 @@ class JobInfo(BaseModel):
     id: str
     status: str = Field(description="queued, started, deferred, finished, failed, ...")
     function: str | None
-    enqueued_at: str | None
-    started_at: str | None
-    ended_at: str | None
+    enqueued_at: datetime | None = Field(description="UTC (RFC 3339)")
+    started_at: datetime | None = Field(description="UTC (RFC 3339)")
+    ended_at: datetime | None = Field(description="UTC (RFC 3339)")
     progress: str | None = None
     result: RetrainResult | LabelJobResult | None = Field(
         default=None, description="a retrain's outcome, or a labelling job's (status finished)"
@@ -327,7 +342,7 @@ class JobInfo(BaseModel):
 class ModelInfo(BaseModel):
     version: str
     arm: str
-    created: str
+    created: datetime = Field(description="UTC (RFC 3339)")
     sha256: str
     size_bytes: int
     active: bool
