@@ -15,12 +15,14 @@ too. No job carries a path: a store-side worker uses its own ``ERS_DATA_DIR`` an
 
 from __future__ import annotations
 
+import hashlib
 import json
 import re
 import uuid
 from datetime import UTC, datetime
 from typing import Any
 
+from fastapi.exceptions import RequestValidationError
 from redis import Redis
 from rq import Queue, Retry
 from rq.exceptions import NoSuchJobError
@@ -50,6 +52,8 @@ BACKPRESSURE_RETRY_S = 30
 CHUNK_JOB_RE = re.compile(r"^label-([0-9a-f]{32})-(r\d{3}-\d{3})$")
 _TERMINAL = (LabelState.FINISHED.value, LabelState.FAILED.value, LabelState.CANCELLED.value)
 JOB_ID_RE = re.compile(r"^[A-Za-z0-9_-]{1,128}$")
+#: How long an Idempotency-Key of POST /v1/labels is remembered (s).
+IDEMPOTENCY_TTL_S = 24 * 3600
 #: How long a cancelled label's Redis keys live (s), like a finished one's.
 LABEL_KEYS_TTL_S = 7 * 24 * 3600
 #: The extra keys a stored label document has beside ``LabelResult.to_json()``.
@@ -109,7 +113,38 @@ class JobQueue:
             total += sum(cells.get(cid, 0) for cid in chunks)
         return total
 
-    def submit_label(self, scene: Scene) -> str:
+    def submit_label(self, scene: Scene, idempotency_key: str | None = None) -> tuple[str, bool]:
+        """Queue ``scene``; (label id, whether it was queued before under
+        ``idempotency_key`` with the same scene). The same key with another scene within
+        :data:`IDEMPOTENCY_TTL_S` is refused (422) and changes nothing."""
+        if idempotency_key is None:
+            return self._submit_label(scene, new_label_id()), False
+        body = hashlib.sha256(scene.canonical_json().encode()).hexdigest()
+        key = "ers:idem:label:" + hashlib.sha256(idempotency_key.encode()).hexdigest()
+        label_id = new_label_id()
+        record = json.dumps({"body": body, "id": label_id})
+        if not self.redis.set(key, record, nx=True, ex=IDEMPOTENCY_TTL_S):
+            raw = self.redis.get(key)
+            existing = json.loads(_text(raw)) if raw else {}
+            if existing.get("body") != body:
+                raise RequestValidationError(
+                    [
+                        {
+                            "loc": ("header", "Idempotency-Key"),
+                            "msg": "this key was used for another scene within 24 h; use a "
+                            "new key for a new scene",
+                            "type": "idempotency_key_reused",
+                        }
+                    ]
+                )
+            return str(existing["id"]), True
+        try:
+            return self._submit_label(scene, label_id), False
+        except BaseException:
+            self.redis.delete(key)  # refused (429) or failed: the key may be used again
+            raise
+
+    def _submit_label(self, scene: Scene, label_id: str) -> str:
         s = self.settings
         new_cells = scene.grid.nx * scene.grid.ny
         waiting = self.queued_cells()
@@ -121,7 +156,6 @@ class JobQueue:
                 f"{BACKPRESSURE_RETRY_S} s or when the queue has drained.",
                 headers={"Retry-After": str(BACKPRESSURE_RETRY_S)},
             )
-        label_id = new_label_id()
         keys = label_keys(label_id)
         scene_json = scene.canonical_json()
         chunks = {

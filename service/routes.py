@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import hmac
 import json
 from datetime import UTC, datetime
@@ -21,7 +22,7 @@ from fastapi import (
 )
 from fastapi.exceptions import RequestValidationError
 from fastapi.security import APIKeyHeader
-from pydantic import SecretStr
+from pydantic import BaseModel, SecretStr
 
 from ers.estimate.advice import obstacle_advice
 from ers.estimate.document import estimate_document
@@ -195,6 +196,31 @@ def wants_png(accept: str | None) -> bool:
     return png_q > json_q
 
 
+def etag_json(request: Request, model: BaseModel) -> Response:
+    """``model`` as JSON with a strong ETag (the body's digest); 304 without a body when
+    ``If-None-Match`` names it (or is ``*``)."""
+    body = model.model_dump_json().encode()
+    tag = '"' + hashlib.sha256(body).hexdigest()[:32] + '"'
+    headers = {"ETag": tag}
+    given = request.headers.get("if-none-match")
+    if given is not None:
+        tags = {t.strip().removeprefix("W/") for t in given.split(",")}
+        if tag in tags or "*" in tags:
+            return Response(status_code=status.HTTP_304_NOT_MODIFIED, headers=headers)
+    return Response(body, media_type=JSON, headers=headers)
+
+
+ETAG_HEADERS = {
+    "ETag": {
+        "description": "strong validator of this answer; send it as If-None-Match",
+        "schema": {"type": "string"},
+    }
+}
+NOT_MODIFIED: dict[int | str, dict[str, Any]] = {
+    304: {"description": "If-None-Match named the current ETag (no body)"}
+}
+
+
 def _err(description: str) -> dict[str, Any]:
     return {"model": ErrorBody, "description": description}
 
@@ -332,7 +358,20 @@ def _estimate(state: ServiceState, body: EstimateRequest, png: bool) -> Response
     openapi_extra={"security": [{}]},  # appended to FastAPI's [{"LabelToken": []}]
 )
 def create_label(
-    state: StateDep, jobs: JobsDep, scene: Annotated[Scene, Body()], response: Response
+    state: StateDep,
+    jobs: JobsDep,
+    scene: Annotated[Scene, Body()],
+    response: Response,
+    idempotency_key: Annotated[
+        str | None,
+        Header(
+            min_length=1,
+            max_length=255,
+            pattern=r"^[\x21-\x7e]+$",
+            description="the same key and scene within 24 h give the same label id "
+            "(nothing queued twice); the same key with another scene: 422",
+        ),
+    ] = None,
 ) -> LabelAccepted:
     cells = scene.grid.nx * scene.grid.ny
     limit = state.settings.max_label_cells
@@ -347,8 +386,15 @@ def create_label(
                 }
             ]
         )
-    label_id = jobs.submit_label(scene)
+    label_id, replayed = jobs.submit_label(scene, idempotency_key)
     response.headers["Location"] = f"/v1/labels/{label_id}"
+    if replayed:
+        response.headers["Idempotent-Replayed"] = "true"
+        try:
+            current = jobs.label_status(label_id).status
+        except NotFound:  # the first request with this key is still queueing it
+            current = LabelState.QUEUED
+        return LabelAccepted(id=label_id, status=current)
     return LabelAccepted(id=label_id, status=LabelState.QUEUED)
 
 
@@ -413,11 +459,17 @@ def list_labels(
     name="get_label",
     tags=["labels"],
     response_model=LabelStatus,
-    responses={404: _err("unknown label id"), **QUEUE_ERRORS},
-    summary="Status, progress and (when finished) the exact label",
+    responses={
+        200: {"headers": ETAG_HEADERS},
+        **NOT_MODIFIED,
+        404: _err("unknown label id"),
+        **QUEUE_ERRORS,
+    },
+    summary="Status, progress and (when finished) the exact label; a finished label never "
+    "changes, so its ETag with If-None-Match saves re-reading it",
 )
-def get_label(jobs: JobsDep, label_id: str) -> LabelStatus:
-    return jobs.label_status(label_id)
+def get_label(request: Request, jobs: JobsDep, label_id: str) -> Response:
+    return etag_json(request, jobs.label_status(label_id))
 
 
 DEFAULT_RETRAIN = RetrainRequest()
@@ -499,13 +551,30 @@ def list_models(state: StateDep) -> ModelList:
     name="get_active_model",
     tags=["models"],
     response_model=ModelInfo,
-    responses={404: _err("no active model")},
+    responses={200: {"headers": ETAG_HEADERS}, **NOT_MODIFIED, 404: _err("no active model")},
 )
-def get_active_model(state: StateDep) -> ModelInfo:
+def get_active_model(request: Request, state: StateDep) -> Response:
     active = state.store.active_version()
     if active is None:
         raise NotFound("no active model; retrain or activate one")
-    return _model_info(state.store.get_manifest(active), active)
+    return etag_json(request, _model_info(state.store.get_manifest(active), active))
+
+
+@router.get(
+    "/v1/models/{version}",
+    name="get_model",
+    tags=["models"],
+    response_model=ModelInfo,
+    responses={
+        200: {"headers": ETAG_HEADERS},
+        **NOT_MODIFIED,
+        404: _err("unknown version (or not a version id)"),
+    },
+    summary="One model version's manifest (immutable but for `active`); with an ETag",
+)
+def get_model(request: Request, state: StateDep, version: str) -> Response:
+    manifest = state.store.get_manifest(version)
+    return etag_json(request, _model_info(manifest, state.store.active_version()))
 
 
 @router.post(

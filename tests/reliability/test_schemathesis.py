@@ -22,7 +22,7 @@ from tests.service.conftest import REPO, make_settings
 
 pytestmark = pytest.mark.slow
 
-#: Generated cases per operation and generation mode (16 operations x 2 modes x 60 = 1920
+#: Generated cases per operation and generation mode (17 operations x 2 modes x 60 = 2040
 #: at most; operations without parameters give fewer distinct cases).
 CASES_PER_MODE = int(os.environ.get("ERS_SCHEMATHESIS_CASES", "60"))
 MIN_TOTAL_CASES = 500
@@ -47,7 +47,7 @@ def test_generated_requests_get_no_server_error_and_conform(
             failures.append(f"{case.method} {case.formatted_path}: {exc}"[:2000])
 
     operations = [result.ok() for result in schema.get_all_operations()]
-    assert len(operations) == 16
+    assert len(operations) == 17
     for operation in operations:
         for mode in (GenerationMode.POSITIVE, GenerationMode.NEGATIVE):
             strategy = operation.as_strategy(generation_mode=mode)

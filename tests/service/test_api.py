@@ -395,6 +395,7 @@ def test_operation_ids_are_stable():
         "get_job",
         "list_models",
         "get_active_model",
+        "get_model",
         "activate_model",
         "rollback_model",
         "check_admin_token",
@@ -542,3 +543,21 @@ def test_the_label_index_is_rebuilt_when_it_disagrees_with_the_files(
     before = index.stat().st_mtime_ns
     assert listed() == sorted(ids[1:])
     assert index.stat().st_mtime_ns == before
+
+
+def test_finished_labels_and_model_versions_have_strong_etags(api: TestClient, data_dir: Path):
+    versions = api.get("/v1/models").json()["models"]
+    version = versions[0]["version"]
+    r = api.get(f"/v1/models/{version}")
+    assert r.status_code == 200 and r.json()["version"] == version
+    tag = r.headers["etag"]
+    assert tag.startswith('"') and not tag.startswith("W/")
+    again = api.get(f"/v1/models/{version}", headers={"If-None-Match": tag})
+    assert again.status_code == 304 and again.content == b"" and again.headers["etag"] == tag
+    assert api.get(f"/v1/models/{version}", headers={"If-None-Match": '"other"'}).status_code == 200
+    assert api.get("/v1/models/v0009-20260101T000000Z-deadbeef").status_code == 404
+    active = api.get("/v1/models/active")
+    assert (
+        api.get("/v1/models/active", headers={"If-None-Match": active.headers["etag"]}).status_code
+        == 304
+    )

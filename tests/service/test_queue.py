@@ -270,3 +270,41 @@ def test_backpressure_refuses_a_label_when_too_many_cells_wait(
     # once the first is cancelled (or done), there is room again
     api.delete(f"/v1/labels/{first.json()['id']}")
     assert api.post("/v1/labels", json=SMALL_SCENE).status_code == 202
+
+
+def test_an_idempotency_key_gives_the_same_label_and_queues_nothing_twice(
+    data_dir: Path, datasets_dir: Path, redis_url: str
+):
+    api = client(data_dir, datasets_dir, redis_url)
+    key = {"Idempotency-Key": "controller-7/scene-42"}
+    first = api.post("/v1/labels", json=SMALL_SCENE, headers=key)
+    assert first.status_code == 202 and "idempotent-replayed" not in first.headers
+    conn = Redis.from_url(redis_url)
+    jobs_before = sorted(conn.keys("rq:job:*"))
+    again = api.post("/v1/labels", json=SMALL_SCENE, headers=key)
+    assert again.status_code == 202 and again.json()["id"] == first.json()["id"]
+    assert again.headers["idempotent-replayed"] == "true"
+    assert again.headers["location"] == f"/v1/labels/{first.json()['id']}"
+    assert sorted(conn.keys("rq:job:*")) == jobs_before, "nothing queued twice"
+    # the same key with another scene: 422 naming the header, nothing queued
+    other = {**SMALL_SCENE, "obstacles": []}
+    r = api.post("/v1/labels", json=other, headers=key)
+    assert r.status_code == 422
+    assert r.json()["errors"][0]["field"] == "header.Idempotency-Key"
+    assert sorted(conn.keys("rq:job:*")) == jobs_before
+    # another key is another label; a malformed key is refused
+    third = api.post("/v1/labels", json=SMALL_SCENE, headers={"Idempotency-Key": "k2"})
+    assert third.json()["id"] != first.json()["id"]
+    assert (
+        api.post("/v1/labels", json=SMALL_SCENE, headers={"Idempotency-Key": "a b"}).status_code
+        == 422
+    )
+    # refused by backpressure: the key is not used up
+    tight = client(data_dir, datasets_dir, redis_url, max_queued_cells=40)
+    r = tight.post("/v1/labels", json=SMALL_SCENE, headers={"Idempotency-Key": "k3"})
+    assert r.status_code == 429
+    api.delete(f"/v1/labels/{third.json()['id']}")
+    assert (
+        tight.post("/v1/labels", json=SMALL_SCENE, headers={"Idempotency-Key": "k3"}).status_code
+        == 202
+    )
