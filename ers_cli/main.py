@@ -9,7 +9,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
 import time
 from collections.abc import Sequence
@@ -258,7 +257,10 @@ def cmd_dataset_generate(args: argparse.Namespace) -> int:
 
 
 def _data_dir() -> Path:
-    return Path(os.environ.get("ERS_DATA_DIR", "data"))
+    """``ERS_DATA_DIR``, read by the service's settings model (one place for ERS_*)."""
+    from service.settings import Settings
+
+    return Settings().data_dir
 
 
 def _store(args: argparse.Namespace) -> Any:

@@ -202,7 +202,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    url = args.redis_url or os.environ.get("ERS_REDIS_URL")
+    try:
+        settings = Settings()  # every ERS_* setting, read by the service's model
+    except ValueError as exc:
+        print(f"ers worker: error: bad ERS_* setting: {exc}", file=sys.stderr)
+        return 2
+    url = args.redis_url or settings.redis_url_value()
     if not url:
         print(
             "ers worker: error: no Redis: pass --redis-url or set ERS_REDIS_URL "
@@ -216,11 +221,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     if not 0 <= args.nice <= 19:
         print(f"ers worker: error: --nice must be 0..19, got {args.nice}", file=sys.stderr)
-        return 2
-    try:
-        settings = Settings()
-    except ValueError as exc:
-        print(f"ers worker: error: bad ERS_* setting: {exc}", file=sys.stderr)
         return 2
     queues = [q.strip() for q in (args.queues or settings.label_queue).split(",")]
     bad = [q for q in queues if not re.fullmatch(QUEUE_NAME_RE, q)]

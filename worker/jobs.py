@@ -89,6 +89,8 @@ def label_chunk(
 ) -> dict[str, Any]:
     """Label ``rows`` of the scene's grid and store the partial label under ``chunk_id``."""
     conn = _connection()
+    if _cancelled(conn, keys):
+        return {"label_id": label_id, "chunk": chunk_id, "skipped": True, "cancelled": True}
     conn.hsetnx(keys["meta"], "started_at", _now())
     if conn.sismember(keys["done"], chunk_id):
         logger.info("label %s chunk %s already done", label_id, chunk_id)
@@ -113,6 +115,15 @@ def label_chunk(
         "cells": len(rows) * scene.grid.nx,
         "seconds": round(part.seconds, 3),
     }
+
+
+def _cancelled(conn: Redis, keys: dict[str, str]) -> bool:
+    """Whether a client cancelled the label (``DELETE /v1/labels/{id}``)."""
+    status = conn.hget(keys["meta"], "status")
+    return (
+        status is not None
+        and (status.decode() if isinstance(status, bytes) else str(status)) == "cancelled"
+    )
 
 
 def _failure_reason(conn: Redis, job_id: str) -> str:
@@ -147,6 +158,8 @@ def aggregate_label(
     every chunk job ended, successfully or not (RQ dependency with ``allow_failure``).
     """
     conn = _connection()
+    if _cancelled(conn, keys):
+        return {"label_id": label_id, "status": "cancelled"}
     store = LabelStore(store_settings().labels_dir)
     if store.exists(label_id):
         conn.hset(keys["meta"], mapping={"status": "finished"})

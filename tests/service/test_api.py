@@ -561,3 +561,11 @@ def test_finished_labels_and_model_versions_have_strong_etags(api: TestClient, d
         api.get("/v1/models/active", headers={"If-None-Match": active.headers["etag"]}).status_code
         == 304
     )
+
+
+def test_every_setting_is_documented_in_the_service_readme():
+    from service.settings import Settings
+
+    text = (Path(__file__).resolve().parents[2] / "service" / "README.md").read_text()
+    missing = [f"ERS_{n.upper()}" for n in Settings.model_fields if f"ERS_{n.upper()}" not in text]
+    assert missing == [], f"service/README.md does not list {missing}"
