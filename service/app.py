@@ -16,6 +16,7 @@ from redis import Redis
 from model_store import ModelStore
 from model_store.labels import LabelStore
 from service.errors import PROBLEM_JSON, install_error_handlers
+from service.guard import ClientLimitMiddleware
 from service.metrics import ServiceMetrics
 from service.middleware import BodyLimitMiddleware, MetricsMiddleware
 from service.model_holder import ModelHolder
@@ -126,5 +127,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     install_web(app)
     # Outermost last: metrics see every request, including those refused as too large.
     app.add_middleware(BodyLimitMiddleware, max_body_bytes=settings.max_body_bytes)
+    app.add_middleware(ClientLimitMiddleware, limit=settings.max_requests_per_client)
     app.add_middleware(MetricsMiddleware, metrics=metrics)
     return app

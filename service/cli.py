@@ -195,8 +195,12 @@ def bind_socket(host: str, port: int) -> socket.socket:
     return sock
 
 
-def _uvicorn_config(args: argparse.Namespace, app: object, api_processes: int) -> object:
+def _uvicorn_config(
+    args: argparse.Namespace, app: object, api_processes: int, settings: Settings
+) -> object:
     import uvicorn
+
+    from service.guard import GuardedH11Protocol
 
     return uvicorn.Config(
         app,  # type: ignore[arg-type]
@@ -208,6 +212,9 @@ def _uvicorn_config(args: argparse.Namespace, app: object, api_processes: int) -
         backlog=BACKLOG,
         workers=api_processes,
         factory=api_processes > 1,
+        # header and body timeouts (uvicorn has none), and a cap on open connections
+        http=GuardedH11Protocol,
+        limit_concurrency=settings.max_connections,
     )
 
 
@@ -294,12 +301,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             "-H 'content-type: application/json' -d @examples/scene.json"
         )
         if api_processes == 1:
-            config = _uvicorn_config(args, create_app(settings), 1)
+            config = _uvicorn_config(args, create_app(settings), 1, settings)
             uvicorn.Server(config).run(sockets=[sock])  # type: ignore[arg-type]
         else:
             from uvicorn.supervisors import Multiprocess
 
-            config = _uvicorn_config(args, "service.app:create_app", api_processes)
+            config = _uvicorn_config(args, "service.app:create_app", api_processes, settings)
             Multiprocess(config, sockets=[sock]).run()  # type: ignore[arg-type]
     except DataDirBusy as exc:
         print(f"ers serve: error: {exc}", file=sys.stderr)

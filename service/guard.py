@@ -1,0 +1,166 @@
+"""Guards against hostile or broken clients, in front of the app.
+
+* :class:`GuardedH11Protocol`: uvicorn's h11 protocol with a **header timeout** and a
+  **body timeout**. Uvicorn has neither: a connection that sends half its headers (or a
+  ``Content-Length`` of 100 and 10 bytes) was held open forever. Here a request whose
+  headers are not complete ``ERS_HEADER_TIMEOUT_S`` (10 s) after its first byte (or after
+  the connection opened) is closed, and so is one whose body is not complete
+  ``ERS_BODY_TIMEOUT_S`` (30 s) after its headers. An idle keep-alive connection is
+  closed by uvicorn's own keep-alive timeout; a request being answered is never cut.
+* :class:`ClientLimitMiddleware`: at most ``ERS_MAX_REQUESTS_PER_CLIENT`` requests in
+  flight per client IP in each API process; more get 429 with ``Retry-After``.
+* The global limit on open connections is uvicorn's ``limit_concurrency``
+  (``ERS_MAX_CONNECTIONS``): beyond it uvicorn answers 503 itself.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from typing import Any
+
+import h11
+from starlette.types import ASGIApp, Receive, Scope, Send
+from uvicorn.protocols.http.h11_impl import H11Protocol
+
+from service.errors import PROBLEM_JSON, error_body
+
+logger = logging.getLogger("ers.service")
+
+#: (header timeout s, body timeout s), read from the settings once per process.
+_TIMEOUTS: tuple[float, float] | None = None
+
+
+def _timeouts() -> tuple[float, float]:
+    global _TIMEOUTS
+    if _TIMEOUTS is None:
+        from service.settings import Settings
+
+        s = Settings()
+        _TIMEOUTS = (s.header_timeout_s, s.body_timeout_s)
+    return _TIMEOUTS
+
+
+class GuardedH11Protocol(H11Protocol):
+    """h11 with header and body timeouts (see the module docstring)."""
+
+    def connection_made(self, transport: asyncio.Transport) -> None:  # type: ignore[override]
+        super().connection_made(transport)
+        self._fresh = True  # no request seen on this connection yet
+        self._header_timer: asyncio.TimerHandle | None = None
+        self._body_timer: asyncio.TimerHandle | None = None
+        self._update_guards()
+
+    def data_received(self, data: bytes) -> None:
+        super().data_received(data)
+        self._update_guards()
+
+    def on_response_complete(self) -> None:
+        super().on_response_complete()
+        self._update_guards()
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        self._cancel_timers()
+        super().connection_lost(exc)
+
+    # ------------------------------------------------------------------
+    def _cancel_timers(self) -> None:
+        for name in ("_header_timer", "_body_timer"):
+            timer = getattr(self, name, None)
+            if timer is not None:
+                timer.cancel()
+                setattr(self, name, None)
+
+    def _waiting_for_headers(self) -> bool:
+        if self.conn.their_state is not h11.IDLE:
+            return False
+        # a new connection, or the first bytes of a next request are buffered
+        return self._fresh or bool(self.conn.trailing_data[0])
+
+    def _update_guards(self) -> None:
+        header_s, body_s = _timeouts()
+        state = self.conn.their_state
+        if state is not h11.IDLE:
+            self._fresh = False
+        if self._waiting_for_headers():
+            if self._header_timer is None:
+                self._header_timer = self.loop.call_later(header_s, self._on_header_timeout)
+        elif self._header_timer is not None:
+            self._header_timer.cancel()
+            self._header_timer = None
+        if state is h11.SEND_BODY:
+            if self._body_timer is None:
+                self._body_timer = self.loop.call_later(body_s, self._on_body_timeout)
+        elif self._body_timer is not None:
+            self._body_timer.cancel()
+            self._body_timer = None
+
+    def _on_header_timeout(self) -> None:
+        self._header_timer = None
+        if self._waiting_for_headers() and not self.transport.is_closing():
+            logger.warning(
+                "closing a connection from %s: no complete request headers within %.0f s",
+                _peer(self.client),
+                _timeouts()[0],
+            )
+            self.transport.close()
+
+    def _on_body_timeout(self) -> None:
+        self._body_timer = None
+        if self.conn.their_state is h11.SEND_BODY and not self.transport.is_closing():
+            logger.warning(
+                "closing a connection from %s: request body not complete within %.0f s",
+                _peer(self.client),
+                _timeouts()[1],
+            )
+            self.transport.close()
+
+
+def _peer(client: Any) -> str:
+    return f"{client[0]}:{client[1]}" if client else "an unknown client"
+
+
+class ClientLimitMiddleware:
+    """At most ``limit`` requests in flight per client IP (this process); 429 beyond."""
+
+    def __init__(self, app: ASGIApp, *, limit: int) -> None:
+        self.app = app
+        self.limit = limit
+        self.in_flight: dict[str, int] = {}
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        client = scope.get("client")
+        ip = client[0] if client else "-"
+        n = self.in_flight.get(ip, 0)
+        if n >= self.limit:
+            body = error_body(
+                "too_many_requests",
+                f"more than {self.limit} requests in flight from {ip} "
+                "(ERS_MAX_REQUESTS_PER_CLIENT); wait for answers before sending more",
+                status=429,
+            )
+            await send(
+                {
+                    "type": "http.response.start",
+                    "status": 429,
+                    "headers": [
+                        (b"content-type", PROBLEM_JSON.encode()),
+                        (b"content-length", str(len(body)).encode()),
+                        (b"retry-after", b"1"),
+                    ],
+                }
+            )
+            await send({"type": "http.response.body", "body": body})
+            return
+        self.in_flight[ip] = n + 1
+        try:
+            await self.app(scope, receive, send)
+        finally:
+            left = self.in_flight[ip] - 1
+            if left:
+                self.in_flight[ip] = left
+            else:
+                del self.in_flight[ip]
