@@ -22,8 +22,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-# bench/http_latency.py is named like the standard library's ``http`` package; run as a script
-# this folder would come first on sys.path and hide it. Keep the folder off the path.
+# Run as a script, this folder comes first on sys.path: keep it off, so that no bench
+# script can ever shadow a library module (bench/http.py once hid the standard library's).
 _HERE = Path(__file__).resolve().parent
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
 
