@@ -288,6 +288,24 @@ class ModelStore:
             self._set_active_locked(arm_dir, target, action="rollback")
         return target
 
+    def was_activated(self, version: str, arm: str = DEFAULT_ARM) -> bool:
+        """Whether ``version`` is active now or was ever activated (HISTORY)."""
+        arm_dir = self._arm_dir(arm)
+        if self._read_active_lenient(arm_dir) == version:
+            return True
+        try:
+            lines = (arm_dir / HISTORY_NAME).read_bytes().splitlines()
+        except FileNotFoundError:
+            return False
+        for line in lines:
+            try:
+                rec = json.loads(line)
+            except ValueError:
+                continue
+            if isinstance(rec, dict) and rec.get("version") == version:
+                return True
+        return False
+
     def gc_incomplete(self, arm: str = DEFAULT_ARM) -> list[str]:
         """Remove what interrupted writes left behind (``.tmp-*``); return their names.
 

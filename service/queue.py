@@ -354,6 +354,12 @@ class JobQueue:
         elif status == JobStatus.FAILED:
             latest = job.latest_result()
             error = _last_line(latest.exc_string if latest else None) or "unknown error"
+        if job.func_name == RETRAIN_FUNC and status in (JobStatus.FAILED, JobStatus.STOPPED):
+            published = self._published_by(job.id)
+            if published is not None:
+                # the job's process died (or was stopped) after its version was
+                # published: that version is what happened, not the failure
+                status, result, error = JobStatus.FINISHED, published, None
         progress = job.meta.get("progress")
         return JobInfo(
             id=job.id,
@@ -366,6 +372,26 @@ class JobQueue:
             result=result,
             error=error,
         )
+
+    def _published_by(self, job_id: str) -> dict[str, Any] | None:
+        """The outcome of retrain job ``job_id`` as recorded in the model store: the
+        version whose manifest names the job (written atomically with the publish)."""
+        from model_store import ModelStore
+
+        store = ModelStore(self.settings.models_dir)
+        for manifest in store.list_versions():
+            if manifest.fields.get("retrain_job") == job_id:
+                activated = store.was_activated(manifest.version)
+                return {
+                    "version": manifest.version,
+                    "activated": activated,
+                    "reason": "recovered from the model store: the job's process ended "
+                    "after publishing this version"
+                    + ("" if activated else ", before activating it"),
+                    "metrics": manifest.fields.get("metrics"),
+                    "seconds": None,
+                }
+        return None
 
     def job_counts(self) -> dict[str, int]:
         qs = (self.label_queue, self.store_queue)

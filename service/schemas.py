@@ -309,7 +309,9 @@ class RetrainResult(BaseModel):
     activated: bool
     reason: str = Field(description="why it was (not) activated")
     metrics: ModelMetrics | None
-    seconds: float
+    seconds: float | None = Field(
+        default=None, description="wall time (s); null when recovered from the store"
+    )
 
 
 class LabelJobResult(BaseModel):

@@ -60,6 +60,12 @@ TEST_PAUSED_KEY = "ers:test:paused"
 TEST_FAIL_ENV = "ERS_TEST_FAIL_CHUNK"
 
 
+#: Seconds a retrain job sleeps right after publishing its version (before activating it),
+#: so that a test can kill it there; it first RPUSHes its pid onto the key below.
+TEST_RETRAIN_PAUSE_ENV = "ERS_TEST_RETRAIN_PAUSE_S"
+TEST_RETRAIN_PAUSED_KEY = "ers:test:retrain-paused"
+
+
 class InjectedFault(RuntimeError):
     """Raised by the test-only ``ERS_TEST_FAIL_CHUNK`` hook."""
 
@@ -210,6 +216,10 @@ def retrain(
         if job is not None:
             job.meta["progress"] = message
             job.save_meta()  # type: ignore[no-untyped-call]
+            pause_s = float(os.environ.get(TEST_RETRAIN_PAUSE_ENV) or 0)
+            if pause_s > 0 and message.startswith("published"):
+                job.connection.rpush(TEST_RETRAIN_PAUSED_KEY, str(os.getpid()))
+                time.sleep(pause_s)
 
     settings = store_settings()
     root = settings.data_dir
@@ -231,6 +241,9 @@ def retrain(
         activation=activation,
         extra_labels=extra,
         progress=progress,
+        # the manifest names the job that made it: if this process dies after the
+        # publish, the service still reports the job's true outcome from the store
+        extra_fields={"retrain_job": job.id} if job is not None else None,
     )
     return {
         "version": result.manifest.version,

@@ -174,6 +174,7 @@ def train_and_publish(
     n_jobs: int | None = None,
     extra_labels: Sequence[LabelResult] = (),
     progress: Callable[[str], None] | None = None,
+    extra_fields: dict[str, Any] | None = None,
 ) -> TrainResult:
     """Train, evaluate on ``eval_dir``, publish a new immutable version to ``store``
     (a ``model_store.ModelStore``) and activate it per ``activation``."""
@@ -195,8 +196,10 @@ def train_and_publish(
         metrics.pop("per_scene", None)
         info["evaluation_dataset"] = {str(eval_dir): dataset_digest(Path(eval_dir))}
     info["metrics"] = metrics
+    info.update(extra_fields or {})  # e.g. the retrain job's id: its outcome, atomically
     say("publishing")
     manifest = store.publish(est.to_bytes(), info)
+    say(f"published {manifest.version}")
     activated, reason = False, "activation=never"
     if activation == "always":
         store.activate(manifest.version)

@@ -127,3 +127,39 @@ def test_retrain_killed_half_way(api_factory, redis_url, data_dir: Path, dataset
         assert served_version(api, new, ESTIMATE_SCENE) == new
     finally:
         stop(sup)
+
+
+def test_a_retrain_killed_after_publishing_is_reported_finished(
+    api_factory, redis_url, data_dir: Path, datasets_dir: Path
+):
+    """Job truth: the worker and its work-horse are SIGKILLed after the new version was
+    published and before it was activated. RQ fails the abandoned job, but the version
+    exists: the job is reported finished with that version, not activated."""
+    from worker.jobs import TEST_RETRAIN_PAUSED_KEY
+
+    store = ModelStore(data_dir / "models")
+    active = store.active_version()
+    conn = Redis.from_url(redis_url)
+    api = api_factory(redis_url)
+    sup = start_supervisor(
+        redis_url, data_dir, datasets_dir, pause_s=0, ERS_TEST_RETRAIN_PAUSE_S="60"
+    )
+    try:
+        job_id = api.post(
+            "/v1/admin/retrain", headers=admin(), json={"activation": "always"}
+        ).json()["id"]
+        item = conn.blpop([TEST_RETRAIN_PAUSED_KEY], timeout=180)
+        assert item is not None, "the retrain did not reach its publish"
+        horse = int(item[1])
+        [worker] = worker_pids(conn)
+        for pid in (worker, horse):
+            os.kill(pid, signal.SIGKILL)
+        job = _wait_job(api, job_id, {"finished", "failed"}, timeout_s=60)
+    finally:
+        stop(sup)
+    assert job["status"] == "finished", job
+    version = job["result"]["version"]
+    assert version in [m.version for m in store.list_versions()]
+    assert job["result"]["activated"] is False and "before activating" in job["result"]["reason"]
+    assert store.active_version() == active, "killed before the activation step"
+    assert job["error"] is None
