@@ -12,7 +12,6 @@ sphere test are reused by every process instead of compiled again in each.
 import os as _os
 
 if "NUMBA_CACHE_DIR" not in _os.environ:
-    _root = _os.environ.get("ERS_CACHE_DIR") or _os.path.join(
-        _os.path.expanduser("~"), ".cache", "ers"
-    )
-    _os.environ["NUMBA_CACHE_DIR"] = _os.path.join(_root, "numba")
+    from ers.settings import core_settings as _core_settings
+
+    _os.environ["NUMBA_CACHE_DIR"] = str(_core_settings().cache_dir / "numba")

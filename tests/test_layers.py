@@ -23,6 +23,7 @@ ALLOWED: dict[str, set[str]] = {
     "plot": {"scene"},
     "heatmap": {"scene"},
     "proc": set(),
+    "settings": set(),
 }
 OURS_OUTSIDE_ERS = {"service", "worker", "model_store", "ers_cli", "bench"}
 
@@ -62,7 +63,8 @@ def test_a_layer_imports_only_the_layers_below_it(room: str) -> None:
             if top in OURS_OUTSIDE_ERS:
                 bad.append(f"{f.relative_to(REPO)} imports {mod}")
             other = _room(mod)
-            if other and other not in {room, "errors", "fileio"} and other not in ALLOWED[room]:
+            shared = {room, "errors", "fileio", "settings"}
+            if other and other not in shared and other not in ALLOWED[room]:
                 bad.append(f"{f.relative_to(REPO)} imports {mod}")
     assert not bad, "\n".join(bad)
 

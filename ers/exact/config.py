@@ -12,12 +12,12 @@ import dataclasses
 import hashlib
 import json
 import math
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from ers.errors import PlanningError
+from ers.settings import core_settings
 
 #: Bumped whenever a change to the labeller can change a label; part of every cache key
 #: and of the provenance of every label. 2: dense roll goals, goal repair, path repair,
@@ -170,7 +170,6 @@ def digest(obj: Any) -> str:
 
 def cache_dir() -> Path:
     """Where capability maps and empty-scene labels are cached (``ERS_CACHE_DIR``)."""
-    root = os.environ.get("ERS_CACHE_DIR")
-    path = Path(root) if root else Path.home() / ".cache" / "ers"
+    path = core_settings().cache_dir
     path.mkdir(parents=True, exist_ok=True)
     return path
