@@ -410,8 +410,21 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(f"chaos: faults {figures['faults']}; longest stall of a started label "
           f"{figures['longest_stall_s']} s; orphans {len(orphans)}")  # fmt: skip
+    if different:
+        # keep the evidence: each differing label and its in-process reference
+        out = work / "different"
+        out.mkdir()
+        with ExactLabeller(processes=1) as lab:
+            for label_id in different:
+                ref = lab.label(parse_scene(json.dumps(accepted[label_id]))).to_json()
+                (out / f"{label_id}.json").write_text(
+                    json.dumps({"scene": accepted[label_id], "served": results[label_id],
+                                "in_process": ref})
+                )  # fmt: skip
+        print(f"chaos: the differing labels are kept in {out}")
     print(json.dumps(figures, sort_keys=True))
-    shutil.rmtree(work, ignore_errors=True)
+    if not different:
+        shutil.rmtree(work, ignore_errors=True)
     ok = (
         outcome["lost"] == 0 and not different and not orphans and stored_twice == 0
         and not unexpected_stored and not errors_up
