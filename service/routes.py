@@ -239,6 +239,10 @@ QUEUE_ERRORS: dict[int | str, dict[str, Any]] = {
     503: _err("the job queue (Redis) is not configured or unreachable"),
 }
 JSON_BODY_ERRORS: dict[int | str, dict[str, Any]] = {415: _err("body is not JSON")}
+LABEL_TOKEN_ERRORS: dict[int | str, dict[str, Any]] = {
+    401: _err("ERS_LABEL_TOKEN is set and X-Label-Token is missing"),
+    403: _err("X-Label-Token is wrong"),
+}
 
 router = APIRouter(responses=COMMON_ERRORS)
 
@@ -349,8 +353,7 @@ def _estimate(state: ServiceState, body: EstimateRequest, png: bool) -> Response
         **JSON_BODY_ERRORS,
         **QUEUE_ERRORS,
         202: {"headers": {"Location": LOCATION_HEADER}},
-        401: _err("ERS_LABEL_TOKEN is set and X-Label-Token is missing"),
-        403: _err("X-Label-Token is wrong"),
+        **LABEL_TOKEN_ERRORS,
         429: _err("more than ERS_MAX_QUEUED_CELLS cells would wait; see Retry-After"),
     },
     summary="Queue a scene for exact labelling on the workers",
@@ -406,8 +409,7 @@ def create_label(
     response_model=LabelStatus,
     responses={
         **QUEUE_ERRORS,
-        401: _err("ERS_LABEL_TOKEN is set and X-Label-Token is missing"),
-        403: _err("X-Label-Token is wrong"),
+        **LABEL_TOKEN_ERRORS,
         404: _err("unknown label id"),
         409: _err("the label already finished or failed"),
     },

@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import time
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -186,6 +188,26 @@ def served_version(api: Any, version: str, scene: dict[str, Any], timeout_s: flo
             break
         time.sleep(0.02)
     return got
+
+
+@contextmanager
+def running_serve(
+    template: Path, where: Path, datasets_dir: Path, processes: int, **env_extra: str
+) -> Iterator[tuple[str, Path]]:
+    """``ers serve`` on a copy of the data dir ``template`` under ``where`` (its URL and
+    data dir), stopped with its whole process group at the end."""
+    data = where / "data"
+    shutil.copytree(template, data)
+    proc, url = start_serve(data, datasets_dir, processes, **env_extra)
+    try:
+        yield url, data
+    finally:
+        os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
 
 
 def start_serve(

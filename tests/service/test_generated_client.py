@@ -5,9 +5,7 @@ controller developer who never read our code would make it, driving a live ``ers
 from __future__ import annotations
 
 import importlib
-import os
 import shutil
-import signal
 import subprocess
 import sys
 import time
@@ -17,7 +15,13 @@ from typing import Any
 
 import pytest
 
-from tests.service.conftest import ADMIN_TOKEN, ESTIMATE_SCENE, REPO, SMALL_SCENE, start_serve
+from tests.service.conftest import (
+    ADMIN_TOKEN,
+    ESTIMATE_SCENE,
+    REPO,
+    SMALL_SCENE,
+    running_serve,
+)
 
 pytestmark = pytest.mark.slow
 
@@ -65,20 +69,15 @@ def generated(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
 def served(
     tmp_path_factory: pytest.TempPathFactory, model_template: Path, datasets_dir: Path
 ) -> Iterator[str]:
-    data = tmp_path_factory.mktemp("gen-client") / "data"
-    shutil.copytree(model_template, data)
-    proc, url = start_serve(
-        data, datasets_dir, processes=2, ERS_ADMIN_TOKEN=ADMIN_TOKEN, ERS_RETRAIN_TREES="10"
-    )
-    try:
+    with running_serve(
+        model_template,
+        tmp_path_factory.mktemp("gen-client"),
+        datasets_dir,
+        processes=2,
+        ERS_ADMIN_TOKEN=ADMIN_TOKEN,
+        ERS_RETRAIN_TREES="10",
+    ) as (url, _data):
         yield url
-    finally:
-        os.killpg(proc.pid, signal.SIGTERM)
-        try:
-            proc.wait(timeout=60)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
 
 
 def _mod(name: str) -> Any:

@@ -4,10 +4,7 @@ their timeouts while other clients are served; per-client and global limits."""
 from __future__ import annotations
 
 import asyncio
-import os
-import signal
 import socket
-import subprocess
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -17,7 +14,7 @@ import httpx
 import pytest
 
 from service.guard import ClientLimitMiddleware
-from tests.service.conftest import ESTIMATE_SCENE, start_serve
+from tests.service.conftest import ESTIMATE_SCENE, running_serve
 
 pytestmark = pytest.mark.slow
 
@@ -29,27 +26,16 @@ BODY_S = 3.0
 def served(
     tmp_path_factory: pytest.TempPathFactory, model_template: Path, datasets_dir: Path
 ) -> Iterator[str]:
-    import shutil
-
-    data = tmp_path_factory.mktemp("guard") / "data"
-    shutil.copytree(model_template, data)
-    proc, url = start_serve(
-        data,
+    with running_serve(
+        model_template,
+        tmp_path_factory.mktemp("guard"),
         datasets_dir,
         processes=0,
         ERS_HEADER_TIMEOUT_S=str(HEADER_S),
         ERS_BODY_TIMEOUT_S=str(BODY_S),
         ERS_MAX_CONNECTIONS="40",
-    )
-    try:
+    ) as (url, _data):
         yield url
-    finally:
-        os.killpg(proc.pid, signal.SIGTERM)
-        try:
-            proc.wait(timeout=60)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
 
 
 def _connect(url: str) -> socket.socket:

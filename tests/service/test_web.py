@@ -12,7 +12,6 @@ import os
 import shutil
 import signal
 import statistics
-import subprocess
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -20,7 +19,7 @@ from typing import Any
 import httpx
 import pytest
 
-from tests.service.conftest import ADMIN_TOKEN, REPO, SMALL_SCENE, redis_pid, start_serve
+from tests.service.conftest import ADMIN_TOKEN, REPO, SMALL_SCENE, redis_pid, running_serve
 
 pytestmark = pytest.mark.slow
 
@@ -47,20 +46,15 @@ def chromium_path() -> str:
 def served(
     tmp_path_factory: pytest.TempPathFactory, model_template: Path, datasets_dir: Path
 ) -> Iterator[tuple[str, Path]]:
-    data = tmp_path_factory.mktemp("web") / "data"
-    shutil.copytree(model_template, data)
-    proc, url = start_serve(
-        data, datasets_dir, processes=2, ERS_ADMIN_TOKEN=ADMIN_TOKEN, ERS_RETRAIN_TREES="10"
-    )
-    try:
-        yield url, data
-    finally:
-        os.killpg(proc.pid, signal.SIGTERM)
-        try:
-            proc.wait(timeout=60)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
+    with running_serve(
+        model_template,
+        tmp_path_factory.mktemp("web"),
+        datasets_dir,
+        processes=2,
+        ERS_ADMIN_TOKEN=ADMIN_TOKEN,
+        ERS_RETRAIN_TREES="10",
+    ) as served:
+        yield served
 
 
 @pytest.fixture(scope="module")
