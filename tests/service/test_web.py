@@ -228,6 +228,7 @@ def test_bad_input_shows_the_api_message_and_the_page_keeps_working(page: Page) 
     assert "intersects the target" in p.locator("#selected-error").inner_text()
     assert p.locator("#scene-canvas").get_attribute("data-stale") == "true"
     assert p.locator("#stale-note").is_visible()
+    assert "stale" in (p.locator("#status").get_attribute("class") or "")
     page.drag((0.0, 0.0), (c[0], c[1]))
     page.wait_current()
     assert p.locator("#selected-error").inner_text() == ""

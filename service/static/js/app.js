@@ -96,6 +96,8 @@ function draw() {
   $("stale-note").hidden = !isStale || state.estimate === null;
   $("stale-note").textContent = state.lastError ? "not current: the last estimate failed" : "not current: updating";
   canvas.dataset.stale = String(isStale);
+  // the figures below the map belong to the map: greyed with it when it is not current
+  $("status").classList.toggle("stale", isStale && state.estimate !== null);
 }
 
 function drawHeatmap() {
