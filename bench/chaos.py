@@ -320,9 +320,19 @@ def main(argv: list[str] | None = None) -> int:
     for t in threads:
         t.start()
     t_end = time.monotonic() + args.minutes * 60
-    while time.monotonic() < t_end:
-        time.sleep(min(rng.uniform(lo, hi), max(0.0, t_end - time.monotonic())))
-        if time.monotonic() >= t_end:
+    # with --cycle, go on (up to 3x the time) until every kind of fault was applied once:
+    # on a slow machine restarts and retrains take longer than planned
+    t_cap = time.monotonic() + 3 * args.minutes * 60
+
+    def more_faults() -> bool:
+        now = time.monotonic()
+        if args.cycle and set(faults) != set(FAULTS) and now < t_cap:
+            return True
+        return now < t_end
+
+    while more_faults():
+        time.sleep(rng.uniform(lo, hi))
+        if not more_faults():
             break
         kind = FAULTS[sum(faults.values()) % len(FAULTS)] if args.cycle else rng.choice(FAULTS)
         print(f"chaos: fault {kind} at {args.minutes * 60 - (t_end - time.monotonic()):.0f} s",
