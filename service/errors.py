@@ -124,6 +124,24 @@ def error_body(
     return json.dumps(problem(status, code, detail, errors)).encode()
 
 
+async def send_problem(
+    send: Any,
+    status: int,
+    code: str,
+    detail: str,
+    extra_headers: Sequence[tuple[bytes, bytes]] = (),
+) -> None:
+    """Answer with a problem document straight from raw ASGI middleware (no app)."""
+    body = error_body(code, detail, status=status)
+    headers = [
+        (b"content-type", PROBLEM_JSON.encode()),
+        (b"content-length", str(len(body)).encode()),
+        *extra_headers,
+    ]
+    await send({"type": "http.response.start", "status": status, "headers": headers})
+    await send({"type": "http.response.body", "body": body})
+
+
 def _response(
     status: int,
     code: str,

@@ -23,7 +23,7 @@ import h11
 from starlette.types import ASGIApp, Receive, Scope, Send
 from uvicorn.protocols.http.h11_impl import H11Protocol
 
-from service.errors import PROBLEM_JSON, error_body
+from service.errors import send_problem
 
 logger = logging.getLogger("ers.service")
 
@@ -136,24 +136,14 @@ class ClientLimitMiddleware:
         ip = client[0] if client else "-"
         n = self.in_flight.get(ip, 0)
         if n >= self.limit:
-            body = error_body(
+            await send_problem(
+                send,
+                429,
                 "too_many_requests",
                 f"more than {self.limit} requests in flight from {ip} "
                 "(ERS_MAX_REQUESTS_PER_CLIENT); wait for answers before sending more",
-                status=429,
+                [(b"retry-after", b"1")],
             )
-            await send(
-                {
-                    "type": "http.response.start",
-                    "status": 429,
-                    "headers": [
-                        (b"content-type", PROBLEM_JSON.encode()),
-                        (b"content-length", str(len(body)).encode()),
-                        (b"retry-after", b"1"),
-                    ],
-                }
-            )
-            await send({"type": "http.response.body", "body": body})
             return
         self.in_flight[ip] = n + 1
         try:

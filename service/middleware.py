@@ -13,7 +13,7 @@ from typing import Any
 from starlette.exceptions import HTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from service.errors import PROBLEM_JSON, error_body
+from service.errors import send_problem
 from service.metrics import ServiceMetrics
 
 
@@ -22,18 +22,7 @@ def too_large_message(limit_bytes: int) -> str:
 
 
 async def _send_413(send: Send, limit_bytes: int) -> None:
-    body = error_body("payload_too_large", too_large_message(limit_bytes), status=413)
-    await send(
-        {
-            "type": "http.response.start",
-            "status": 413,
-            "headers": [
-                (b"content-type", PROBLEM_JSON.encode()),
-                (b"content-length", str(len(body)).encode()),
-            ],
-        }
-    )
-    await send({"type": "http.response.body", "body": body})
+    await send_problem(send, 413, "payload_too_large", too_large_message(limit_bytes))
 
 
 class BodyLimitMiddleware:
