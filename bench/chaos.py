@@ -190,6 +190,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--retrain-trees", type=int, default=200)
     ap.add_argument("--label-every", type=float, default=8.0, help="s between label posts")
     ap.add_argument("--cycle", action="store_true", help="apply the faults in turn, not at random")
+    ap.add_argument(
+        "--verdict-processes",
+        type=int,
+        default=2,
+        help="processes for the in-process reference labels of the verdict",
+    )
     args = ap.parse_args(argv)
     lo, hi = (float(v) for v in args.fault_every.split(","))
     rng = random.Random(args.seed)
@@ -371,13 +377,17 @@ def main(argv: list[str] | None = None) -> int:
                         reasons.append(doc.get("error") or "")
             time.sleep(1)
         outcome["lost"] += len(pending)  # never finished within the deadline
-    with ExactLabeller(processes=1) as lab:
+    refs: dict[str, dict[str, Any]] = {}
+    # the reference labels over every core (labels are the same with any number of
+    # processes): the verdict took longer than the soak itself with one
+    with ExactLabeller(processes=args.verdict_processes) as lab:
         for label_id, doc in results.items():
             if doc["status"] != "finished":
                 continue
             ref = lab.label(parse_scene(json.dumps(accepted[label_id]))).to_json()
             if any(doc["result"][k] != ref[k] for k in CORE_KEYS):
                 different.append(label_id)
+                refs[label_id] = ref
     stored = sorted(p.stem for p in (data / "labels").glob("*.json"))
     stored_twice = len(stored) - len(set(stored))
     unexpected_stored = sorted(set(stored) - set(accepted))
@@ -424,13 +434,11 @@ def main(argv: list[str] | None = None) -> int:
         # keep the evidence: each differing label and its in-process reference
         out = work / "different"
         out.mkdir()
-        with ExactLabeller(processes=1) as lab:
-            for label_id in different:
-                ref = lab.label(parse_scene(json.dumps(accepted[label_id]))).to_json()
-                (out / f"{label_id}.json").write_text(
-                    json.dumps({"scene": accepted[label_id], "served": results[label_id],
-                                "in_process": ref})
-                )  # fmt: skip
+        for label_id in different:
+            (out / f"{label_id}.json").write_text(
+                json.dumps({"scene": accepted[label_id], "served": results[label_id],
+                            "in_process": refs[label_id]})
+            )  # fmt: skip
         print(f"chaos: the differing labels are kept in {out}")
     print(json.dumps(figures, sort_keys=True))
     if not different:

@@ -36,7 +36,28 @@ FloatArray = npt.NDArray[np.float64]
 #: definition (margin 0) whatever the order of the checks.
 COLLISION_MARGIN_M = 0.0005
 
+#: The collision margin PyBullet gives a convex hull made from vertices (m): the hull's
+#: surface lies this far outside its vertices (checked in tests/test_world.py).
+HULL_MARGIN_M = 0.001
+
 _JOINTS = [0, 1, 2, 3, 4, 5]
+
+
+def _hull_box_vertices(size: tuple[float, float, float]) -> list[list[float]]:
+    """The 8 corners of a box of full side lengths ``size`` (m), each face moved in by
+    the hull margin, so that the hull's surface is the box's faces (edges and corners
+    rounded with a 1 mm radius).
+
+    Obstacles are convex hulls, not ``GEOM_BOX``: Bullet's contact manifold handles a
+    box against a box (the hand and fingers are boxes) with its box-box detector, which
+    reports only penetrations, never a positive distance below the margin, and its
+    answer within a millimetre depended on the previously checked state. A hull goes
+    through GJK like every other pair.
+    """
+    h = [max(s / 2.0 - HULL_MARGIN_M, 1e-4) for s in size]
+    return [[sx * h[0], sy * h[1], sz * h[2]] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]
+
+
 _PLANE_HALF_EXTENT_M = 50.0
 _PLANE_HALF_THICKNESS_M = 0.5
 
@@ -73,17 +94,13 @@ class CollisionWorld:
         self._disabled_self = {
             frozenset(self.link_index[name] for name in pair) for pair in arm.ALWAYS_DISABLED_PAIRS
         }
+        # An infinite plane (btStaticPlaneShape): its contacts are computed exactly. A
+        # box big enough to stand for it (50 m) made GJK's answer near the plane depend
+        # on the previously checked state by about 0.5 mm, the size of the margin.
         plane_shape = p.createCollisionShape(
-            p.GEOM_BOX,
-            halfExtents=[_PLANE_HALF_EXTENT_M, _PLANE_HALF_EXTENT_M, _PLANE_HALF_THICKNESS_M],
-            physicsClientId=self.client,
+            p.GEOM_PLANE, planeNormal=[0, 0, 1], physicsClientId=self.client
         )
-        self.plane_id = p.createMultiBody(
-            0,
-            plane_shape,
-            basePosition=[0, 0, -_PLANE_HALF_THICKNESS_M],
-            physicsClientId=self.client,
-        )
+        self.plane_id = p.createMultiBody(0, plane_shape, physicsClientId=self.client)
         self.target_id = -1
         self.obstacle_ids: list[int] = []
         self._scene_key: str | None = None
@@ -115,8 +132,8 @@ class CollisionWorld:
         if with_obstacles:
             for ob in scene.obstacles:
                 shape = p.createCollisionShape(
-                    p.GEOM_BOX,
-                    halfExtents=[s / 2 for s in ob.size],
+                    p.GEOM_MESH,
+                    vertices=_hull_box_vertices(ob.size),
                     physicsClientId=self.client,
                 )
                 body = p.createMultiBody(
@@ -180,6 +197,7 @@ class CollisionWorld:
         return self._all_allowed(contacts)
 
     def _all_allowed(self, contacts: tuple[tuple[object, ...], ...]) -> bool:
+        cleared: set[tuple[object, object, object]] = set()
         for c in contacts:
             dist = c[8]
             if dist > COLLISION_MARGIN_M:  # type: ignore[operator]
@@ -191,8 +209,34 @@ class CollisionWorld:
                 pair = frozenset((link_a, link_b))
                 if pair in self._disabled_self:
                     continue
-            return False
+            key = (body_b, link_a, link_b)
+            if key in cleared:
+                continue
+            if self._pair_touches(body_b, link_a, link_b):  # type: ignore[arg-type]
+                return False
+            cleared.add(key)
         return True
+
+    def _pair_touches(self, body_b: int, link_a: int, link_b: int) -> bool:
+        """A fresh closest-point query of one pair the contact manifold flagged.
+
+        ``performCollisionDetection`` keeps each pair's contact points from earlier calls
+        and only refreshes their distances, so a point left over from the previously
+        checked state can report a distance below the margin that the current state does
+        not have (5 % of states within 0.3 mm of contact answered differently after
+        different previous states). ``getClosestPoints`` computes the pair afresh, so the
+        answer depends on ``q`` alone and labels are the same whatever was checked before
+        (another scene, another cell, another process's order of work).
+        """
+        pts = p.getClosestPoints(
+            self.arm_id,
+            body_b,
+            COLLISION_MARGIN_M,
+            linkIndexA=link_a,
+            linkIndexB=link_b,
+            physicsClientId=self.client,
+        )
+        return any(pt[8] <= COLLISION_MARGIN_M for pt in pts)
 
     def is_valid_independent(self, q: FloatArray | list[float], margin_m: float = 0.0) -> bool:
         """The same predicate computed another way (pairwise ``getClosestPoints``).
