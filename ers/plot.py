@@ -18,14 +18,24 @@ from ers.errors import SceneError
 from ers.scene import Scene
 
 
-def load_label(path: Path) -> dict[str, Any]:
-    """Read a label (or estimate) JSON file, checking the keys the plot needs."""
+def load_label(path: Path, *, scene: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Read a label (or estimate) JSON file, checking the keys the plot needs.
+
+    ``scene`` (a scene as JSON) fills in the scene of a document without one, such as
+    an estimate saved from the API; a document's own scene wins."""
     try:
         data = json.loads(Path(path).read_text())
     except FileNotFoundError:
         raise SceneError(f"{path}: no such file") from None
     except (OSError, json.JSONDecodeError) as exc:
         raise SceneError(f"{path}: not readable JSON ({exc})") from None
+    if isinstance(data, dict) and "scene" not in data and scene is not None:
+        data["scene"] = scene
+    if isinstance(data, dict) and "scene" not in data and "ers" in data:
+        raise SceneError(
+            f"{path}: an estimate without its scene; give the scene with --scene FILE "
+            "(files written by `ers estimate` carry it)"
+        )
     _check_label(data, str(path))
     return dict(data)
 
@@ -82,10 +92,65 @@ def draw_scene(ax: Any, scene: Scene) -> None:
 
 
 def _imshow_ers(ax: Any, val: Any, extent: tuple[float, float, float, float]) -> Any:
-    """ERS values as cells, blue 0 to red 1 (the paper's colours), y up."""
+    """ERS values as cells, viridis (perceptually uniform, dark violet 0 to yellow 1), y up."""
     return ax.imshow(
-        val, origin="lower", extent=extent, cmap="jet", vmin=0.0, vmax=1.0, interpolation="nearest"
+        val,
+        origin="lower",
+        extent=extent,
+        cmap="viridis",
+        vmin=0.0,
+        vmax=1.0,
+        interpolation="nearest",
     )
+
+
+def _draw_cannot_stand(
+    ax: Any, scene: Scene, x: Any, y: Any, extent: tuple[float, float, float, float]
+) -> None:
+    """Cells where the base cannot stand in light grey (not ERS 0's dark violet), and
+    the keep-out (black) and allowed (dashed) regions."""
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Polygon
+
+    from ers.scene.masks import zero_cells
+
+    gx, gy = np.meshgrid(x, y, indexing="xy")
+    blocked = zero_cells(scene, np.stack([gx, gy], axis=-1)).astype(float)
+    ax.imshow(
+        np.ma.masked_where(blocked == 0, blocked),
+        origin="lower",
+        extent=extent,
+        cmap=ListedColormap(["0.84"]),
+        interpolation="nearest",
+    )
+    for n, poly in enumerate(scene.keep_out):
+        ax.add_patch(
+            Polygon(poly, closed=True, fill=False, edgecolor="black", lw=1.5,
+                    label="keep-out" if n == 0 else None)
+        )  # fmt: skip
+    if scene.allowed_region is not None:
+        ax.add_patch(
+            Polygon(scene.allowed_region, closed=True, fill=False, edgecolor="white", lw=1.5,
+                    linestyle="--", label="allowed region")
+        )  # fmt: skip
+
+
+def _draw_candidates(ax: Any, data: dict[str, Any]) -> None:
+    """Hollow circles for candidates, filled ones with the exact ERS for verified ones."""
+    verified = [v for v in data.get("verified") or () if isinstance(v, dict)]
+    done = {(v["x"], v["y"]) for v in verified}
+    rest = [c for c in data.get("candidates") or () if (c["x"], c["y"]) not in done]
+    if rest:
+        ax.scatter([c["x"] for c in rest], [c["y"] for c in rest], s=40,
+                   facecolors="none", edgecolors="white", linewidths=1.5,
+                   label="candidates (not planned)")  # fmt: skip
+    if verified:
+        ax.scatter([v["x"] for v in verified], [v["y"] for v in verified], s=40,
+                   facecolors="white", edgecolors="black", label="planned exactly")  # fmt: skip
+        for v in verified:
+            box = {"boxstyle": "round,pad=0.1", "fc": "black", "alpha": 0.6}
+            ax.annotate(f"{v['ers_exact']:.2f}", (v["x"], v["y"]), xytext=(5, 5),
+                        textcoords="offset points", fontsize=7, color="w", bbox=box)  # fmt: skip
 
 
 def render(data: dict[str, Any], *, title: str | None = None, value_key: str = "ers") -> bytes:
@@ -107,19 +172,21 @@ def render(data: dict[str, Any], *, title: str | None = None, value_key: str = "
     try:
         im = _imshow_ers(ax, val, extent)
         draw_scene(ax, scene)
-        if float(val.max()) > 0.0:
-            iy, ix = np.unravel_index(int(np.argmax(val)), val.shape)
-            best = data.get("best")
-            bx, by = (best["x"], best["y"]) if isinstance(best, dict) else (x[ix], y[iy])
+        _draw_cannot_stand(ax, scene, x, y, extent)
+        _draw_candidates(ax, data)
+        best = data.get("best")
+        if isinstance(best, dict):
+            verified = bool(best.get("verified"))
             ax.plot(
-                [bx],
-                [by],
+                [best["x"]],
+                [best["y"]],
                 marker="*",
                 markersize=16,
                 color="white",
                 markeredgecolor="black",
                 linestyle="none",
-                label="recommended base",
+                label="recommended base (best 3 x 3 neighbourhood"
+                + (", verified)" if verified else ")"),
             )
         ax.set_xlim(extent[0], extent[1])
         ax.set_ylim(extent[2], extent[3])

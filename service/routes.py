@@ -246,6 +246,12 @@ LABEL_TOKEN_ERRORS: dict[int | str, dict[str, Any]] = {
 
 router = APIRouter(responses=COMMON_ERRORS)
 
+_EXAMPLES = Path(__file__).resolve().parent / "examples"
+#: A request with verify, advice, keep_out, allowed_region and distance_weight, and the
+#: answer the service gave it (made by scripts/estimate_example.py, not written by hand).
+ESTIMATE_REQUEST_EXAMPLE = json.loads((_EXAMPLES / "estimate-request.json").read_text())
+ESTIMATE_RESPONSE_EXAMPLE = json.loads((_EXAMPLES / "estimate-response.json").read_text())
+
 
 # --- estimate ---------------------------------------------------------------------------
 @router.post(
@@ -256,7 +262,10 @@ router = APIRouter(responses=COMMON_ERRORS)
     response_model=EstimateResponse,
     responses={
         200: {
-            "content": {PNG: {"schema": {"type": "string", "format": "binary"}}},
+            "content": {
+                PNG: {"schema": {"type": "string", "format": "binary"}},
+                JSON: {"example": ESTIMATE_RESPONSE_EXAMPLE},
+            },
             "description": "JSON estimate, or a PNG heatmap (`Accept: image/png`)",
             "headers": {
                 "X-ERS-Cache": {
@@ -276,7 +285,17 @@ router = APIRouter(responses=COMMON_ERRORS)
 )
 def estimate(
     state: StateDep,
-    body: Annotated[EstimateRequest, Body()],
+    body: Annotated[
+        EstimateRequest,
+        Body(
+            openapi_examples={
+                "constraints": {
+                    "summary": "verified placement with advice and wheelchair constraints",
+                    "value": ESTIMATE_REQUEST_EXAMPLE,
+                }
+            }
+        ),
+    ],
     accept: Annotated[str | None, Header()] = None,
 ) -> Response:
     png = wants_png(accept)  # 406 before any work when neither format is acceptable
@@ -320,6 +339,7 @@ def _estimate(state: ServiceState, body: EstimateRequest, png: bool) -> Response
         top_k=candidates_needed(body.top_k, verify_k),
         current_xy=body.current_position,
         model_version=model.manifest.version,
+        distance_weight=body.distance_weight,
     )
     apply_verification(
         doc,
@@ -329,6 +349,7 @@ def _estimate(state: ServiceState, body: EstimateRequest, png: bool) -> Response
         with_paths=bool(body.verify and body.verify.paths),
         current_xy=body.current_position,
         top_k=body.top_k,
+        distance_weight=body.distance_weight,
     )
     if body.advice:
         doc["advice"] = obstacle_advice(model.estimator, scene)

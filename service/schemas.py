@@ -7,13 +7,16 @@ from datetime import UTC, datetime
 from enum import StrEnum
 from typing import Annotated
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
 from pydantic_core import PydanticCustomError
 
 from ers.estimate.document import DEFAULT_TOP_K
 from ers.estimate.placement import MAX_TOP_K
 from ers.estimate.verification import MAX_VERIFY_TOP_K
 from ers.scene import MAX_POSITION_M, Scene, Vec2
+
+#: Largest distance weight (1/m): 10 ERS per metre already ranks by distance alone.
+MAX_DISTANCE_WEIGHT = 10.0
 
 
 def utc_time(value: str | datetime | None) -> datetime | None:
@@ -57,6 +60,22 @@ class EstimateRequest(Scene):
     advice: bool = Field(
         default=False, description="add `advice`: the estimate without each obstacle in turn"
     )
+    distance_weight: Annotated[float, Field(ge=0.0, le=MAX_DISTANCE_WEIGHT)] = Field(
+        default=0.0,
+        description="1/m: rank cells by score - distance_weight x distance to "
+        "`current_position` (needs it), so a nearer cell wins when it is almost as good",
+    )
+
+    @field_validator("distance_weight")
+    @classmethod
+    def _weight_needs_position(cls, value: float, info: ValidationInfo) -> float:
+        if value > 0 and info.data.get("current_position") is None:
+            raise PydanticCustomError(
+                "distance_weight_needs_position",
+                "distance_weight needs current_position (the wheelchair's x, y now, m): "
+                "set it, or set distance_weight to 0",
+            )
+        return value
 
     @field_validator("current_position")
     @classmethod
@@ -77,6 +96,8 @@ class EstimateRequest(Scene):
             table=self.table,
             base_z=self.base_z,
             grid=self.grid,
+            keep_out=list(self.keep_out),
+            allowed_region=self.allowed_region,
         )
 
 

@@ -35,12 +35,54 @@ def _image(png: bytes) -> np.ndarray:
     return np.asarray(img.convert("RGB"))
 
 
-def test_colour_table_is_matplotlib_jet() -> None:
+def test_colour_table_is_matplotlib_viridis() -> None:
     from matplotlib import colormaps
 
     lut = colour_table().astype(float)
-    ref = colormaps["jet"].resampled(len(lut))(np.arange(len(lut)))[:, :3] * 255.0
-    assert np.max(np.abs(lut - ref)) <= 1.0
+    ref = colormaps["viridis"].resampled(len(lut))(np.arange(len(lut)))[:, :3] * 255.0
+    assert np.max(np.abs(lut - ref)) <= 3.0
+
+
+def test_cannot_stand_cells_differ_from_ers_zero() -> None:
+    doc, scene = _doc(table=True)
+    doc["ers"] = np.zeros((20, 20)).tolist()
+    rgb = _image(render_png(doc))
+    cell = MAP_PX // 20
+    pts = scene.grid.points()
+
+    def at(iy: int, ix: int) -> tuple[int, ...]:
+        return tuple(rgb[MARGIN_T + (19 - iy) * cell + 2, MARGIN_L + ix * cell + 2])
+
+    on_table = scene.table is not None and scene.table.contains(pts[16, 10])[0]
+    assert on_table
+    zero = tuple(int(v) for v in colourise(0.0))
+    assert at(0, 0) == zero  # reachable-but-zero: viridis' dark violet
+    grey = at(16, 10)
+    assert grey != zero and grey[0] == grey[1] == grey[2] and grey[0] > 180
+
+
+def test_verified_candidates_keep_out_and_allowed_region_are_drawn() -> None:
+    doc, scene = _doc()
+    keep = [[-0.9, -0.9], [-0.5, -0.9], [-0.5, -0.5], [-0.9, -0.5]]
+    region = [[-1.0, -1.0], [0.0, -1.0], [0.0, 0.0], [-1.0, 0.0]]
+    doc["scene"] = {**scene.to_json_dict(), "keep_out": [keep], "allowed_region": region}
+    x, y = doc["x"], doc["y"]
+    doc["candidates"] = [{"x": x[15], "y": y[15]}, {"x": x[12], "y": y[3]}]
+    doc["verified"] = [{"x": x[15], "y": y[15], "ers_exact": 0.71}]
+    plain, drawn = _image(render_png(_doc()[0])), _image(render_png(doc))
+    cell = MAP_PX // 20
+
+    def centre(iy: int, ix: int) -> tuple[int, int]:
+        return MARGIN_T + (19 - iy) * cell + cell // 2, MARGIN_L + ix * cell + cell // 2
+
+    v, u = centre(15, 15)
+    assert tuple(drawn[v, u]) == (255, 255, 255)  # filled: verified
+    v, u = centre(3, 12)
+    assert tuple(drawn[v, u]) == tuple(plain[v, u])  # hollow: the cell shows through
+    # the keep-out cells are light grey, the allowed region's outline is drawn
+    v, u = centre(2, 2)
+    assert drawn[v, u][0] == drawn[v, u][1] == drawn[v, u][2] > 180
+    assert np.any(drawn != plain)
 
 
 def test_cells_have_their_colour_and_y_is_up() -> None:

@@ -14,22 +14,28 @@ import numpy as np
 from ers.estimate.estimator import ErsEstimator
 from ers.estimate.placement import recommend
 from ers.scene import Grid, Scene
+from ers.scene.masks import outside_allowed
 
 
 def obstacle_advice(
     estimator: ErsEstimator, scene: Scene, grid: Grid | None = None
 ) -> list[dict[str, Any]]:
     """``[{obstacle, max_ers_without, best_without}]``, the most helpful removal first
-    (ties: the lower obstacle index). ``best_without`` is ``{x, y}`` (m) or null."""
+    (ties: the lower obstacle index). ``best_without`` is ``{x, y}`` (m) or null; both
+    count only cells the wheelchair may use (outside keep-out, inside the allowed region)."""
     out: list[dict[str, Any]] = []
+    allowed = None
+    if scene.allowed_region is not None:
+        allowed = ~outside_allowed(scene, (grid or scene.grid).points())
     for i in range(len(scene.obstacles)):
         rest = [ob for j, ob in enumerate(scene.obstacles) if j != i]
         est = estimator.estimate(scene.model_copy(update={"obstacles": rest}), grid)
-        cands = recommend(est.x, est.y, est.ers, est.std, top_k=1)
+        cands = recommend(est.x, est.y, est.ers, est.std, top_k=1, allowed=allowed)
+        ers = est.ers if allowed is None else np.where(allowed, est.ers, 0.0)
         out.append(
             {
                 "obstacle": i,
-                "max_ers_without": round(float(np.max(est.ers)) if est.ers.size else 0.0, 6),
+                "max_ers_without": round(float(np.max(ers)) if ers.size else 0.0, 6),
                 "best_without": None if not cands else {"x": cands[0].x, "y": cands[0].y},
             }
         )

@@ -16,6 +16,7 @@ import numpy as np
 from ers.estimate.estimator import ErsEstimator
 from ers.estimate.placement import recommend
 from ers.scene import Grid, Scene
+from ers.scene.masks import outside_allowed
 
 DEFAULT_TOP_K = 5
 
@@ -28,11 +29,31 @@ def estimate_document(
     top_k: int = DEFAULT_TOP_K,
     current_xy: Sequence[float] | None = None,
     model_version: str | None = None,
+    distance_weight: float = 0.0,
 ) -> dict[str, Any]:
     t0 = time.perf_counter()
     est = estimator.estimate(scene, grid)
-    cands = recommend(est.x, est.y, est.ers, est.std, top_k=top_k, current_xy=current_xy)
+    allowed = None
+    if scene.allowed_region is not None:
+        g = grid or scene.grid
+        allowed = ~outside_allowed(scene, g.points())
+    cands = recommend(
+        est.x,
+        est.y,
+        est.ers,
+        est.std,
+        top_k=top_k,
+        current_xy=current_xy,
+        allowed=allowed,
+        distance_weight=distance_weight,
+    )
     best = None if not cands else {"x": cands[0].x, "y": cands[0].y, "ers": cands[0].ers}
+    warnings = list(est.warnings)
+    if not cands and (scene.keep_out or scene.allowed_region is not None):
+        warnings.append(
+            "no cell with a positive estimate is left outside the keep-out regions and "
+            "inside the allowed region: nothing is recommended"
+        )
     elapsed = 1e3 * (time.perf_counter() - t0)
     return {
         "x": est.x,
@@ -43,5 +64,5 @@ def estimate_document(
         "candidates": [c.to_json() for c in cands],
         "model_version": model_version,
         "elapsed_ms": round(elapsed, 3),
-        "warnings": est.warnings,
+        "warnings": warnings,
     }

@@ -10,6 +10,11 @@ where neighbours outside the grid or masked count as 0, and only cells whose own
 is positive qualify. The top-k cells by score are the candidates; near-ties (within
 ``tie_tolerance``) go to the cell closest to the wheelchair's current position when one is
 given, else to the higher raw estimate.
+
+Wheelchair constraints: cells outside ``allowed`` never qualify (keep-out cells are
+already 0 by the masks), and with ``distance_weight`` w (1/m) the ranking score becomes
+``score - w * distance to the current position``, so a nearer cell wins when it is
+almost as good: a smaller ERS for easier access.
 """
 
 from __future__ import annotations
@@ -70,18 +75,33 @@ def recommend(
     current_xy: Sequence[float] | None = None,
     kappa: float = DEFAULT_KAPPA,
     tie_tolerance: float = DEFAULT_TIE_TOLERANCE,
+    allowed: npt.NDArray[np.bool_] | None = None,
+    distance_weight: float = 0.0,
 ) -> list[Candidate]:
-    """Top-k base positions, best first; empty when no cell has a positive estimate."""
+    """Top-k base positions, best first; empty when no cell has a positive estimate
+    (inside ``allowed``, a (ny, nx) mask, when given). ``distance_weight`` (1/m, >= 0)
+    needs ``current_xy``; the candidates' ``score`` is the ranking score it ranked."""
+    if distance_weight < 0 or not np.isfinite(distance_weight):
+        raise ValueError(f"distance_weight must be finite and >= 0, got {distance_weight}")
+    if distance_weight > 0 and current_xy is None:
+        raise ValueError("distance_weight needs the current position")
     ers = np.asarray(ers, dtype=np.float64)
     std = np.asarray(std, dtype=np.float64)
     score = neighbourhood_scores(ers, std, kappa)
-    valid = np.flatnonzero(score.ravel() >= 0.0)
+    qualifies = score >= 0.0
+    if allowed is not None:
+        qualifies &= np.asarray(allowed, dtype=bool)
+    valid = np.flatnonzero(qualifies.ravel())
     if len(valid) == 0:
         return []
     xs = np.asarray(x, dtype=np.float64)
     ys = np.asarray(y, dtype=np.float64)
     rows, cols = np.unravel_index(valid, ers.shape)
     s = score.ravel()[valid]
+    if distance_weight > 0:
+        assert current_xy is not None
+        far = np.hypot(xs[cols] - float(current_xy[0]), ys[rows] - float(current_xy[1]))
+        s = s - distance_weight * far
     # Quantise scores to the tie tolerance so that near-equal scores sort by the tie-break.
     bucket = -np.floor(s / tie_tolerance)
     if current_xy is not None:

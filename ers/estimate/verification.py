@@ -4,7 +4,8 @@ reachable one recommended (issue "verified placement").
 The estimator ranks cells in milliseconds; the exact labeller plans one cell in tens of
 milliseconds to a second. So the top K candidates are planned exactly and ``best``
 becomes the verified candidate with the highest exact ERS (ties: the higher estimate,
-then the one nearer the current position). When all K are exactly 0, the next K are
+then the one nearer the current position; with a distance weight w the exact ERS
+counts as ``ers_exact - w * distance``). When all K are exactly 0, the next K are
 tried, up to 3 K in all; if every one is 0, ``best`` is null and a warning says so.
 
 This module holds the choice only. The planning comes in as ``verify``, a callable
@@ -42,6 +43,7 @@ def apply_verification(
     with_paths: bool = False,
     current_xy: Sequence[float] | None = None,
     top_k: int,
+    distance_weight: float = 0.0,
 ) -> None:
     """Verify ``doc``'s candidates (an estimate document) in place: adds ``verified``,
     replaces ``best`` and trims ``candidates`` to ``top_k``."""
@@ -87,7 +89,8 @@ def apply_verification(
 
     def rank(v: dict[str, Any]) -> tuple[float, float, float]:
         dist = 0.0 if current_xy is None else math.dist((v["x"], v["y"]), current_xy)
-        return (v["ers_exact"], v["ers_estimate"], -dist)
+        # with a distance weight (1/m), a nearer cell that is almost as good wins
+        return (v["ers_exact"] - distance_weight * dist, v["ers_estimate"], -dist)
 
     top = max(reachable, key=rank)
     doc["best"] = {

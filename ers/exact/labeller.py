@@ -34,7 +34,7 @@ from ers.fileio import atomic_write_bytes
 from ers.robot import arm
 from ers.scene import Grid, Scene, Target
 from ers.scene.directions import APPROACH_DIRECTIONS, FULL_MASK, N_DIRECTIONS
-from ers.scene.masks import base_infeasible, table_masked
+from ers.scene.masks import base_infeasible, zero_cells
 
 IntArray = npt.NDArray[np.int64]
 Cell = tuple[int, int]  # (row iy, column ix)
@@ -136,7 +136,7 @@ def label_cells(
     cell_list = list(cells)
     pts = scene.grid.points()
     xy = np.asarray([pts[i, j] for i, j in cell_list]).reshape(-1, 2)
-    skip = base_infeasible(scene, xy) | table_masked(scene, xy)
+    skip = zero_cells(scene, xy)
     for n, (iy, ix) in enumerate(cell_list):
         stats.cells += 1
         allowed = FULL_MASK if bound is None else int(bound[(iy, ix)])
@@ -177,7 +177,7 @@ def verify_cells(
     planner = CellPlanner(world.is_valid, config, PlanStats(), direct_first=True)
     pts = scene.grid.points()
     xy = np.asarray([pts[i, j] for i, j in cells]).reshape(-1, 2)
-    skip = base_infeasible(scene, xy) | table_masked(scene, xy)
+    skip = zero_cells(scene, xy)
     out: list[dict[str, Any]] = []
     for n, (iy, ix) in enumerate(cells):
         allowed = int(bound[(iy, ix)])
@@ -216,7 +216,7 @@ def cell_paths(
 
     config = config or PlannerConfig()
     pt = scene.grid.points()[iy, ix][None, :]
-    if base_infeasible(scene, pt)[0] or table_masked(scene, pt)[0]:
+    if zero_cells(scene, pt)[0]:
         return {}
     world = get_world()
     world.set_scene(scene)

@@ -40,7 +40,7 @@ from ers.exact.labeller import ExactLabeller, LabelResult, cell_paths, empty_sce
 from ers.exact.planning import CellPlanner, PlanStats, problem_seed, rrt_connect, segment_points
 from ers.scene import Scene
 from ers.scene.directions import N_DIRECTIONS
-from ers.scene.masks import base_infeasible, table_masked
+from ers.scene.masks import base_infeasible, zero_cells
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -188,7 +188,7 @@ def audit(
     grid = scene.grid
     pts = grid.points()
     flat = pts.reshape(-1, 2)
-    skip = (base_infeasible(scene, flat) | table_masked(scene, flat)).reshape(grid.ny, grid.nx)
+    skip = zero_cells(scene, flat).reshape(grid.ny, grid.nx)
     _, bound = labeller.free_label(scene.target, scene.base_z, grid)
     mask = np.asarray(label.mask, dtype=np.int64)
     cand = [

@@ -280,3 +280,86 @@ def box_intersects_vertical_cylinder(
         return False
     dist = float(point_polygon_distance(axis, proj)[0])
     return dist < cyl_radius
+
+
+# --- simple (possibly concave) polygons: keep-out and allowed regions ---------------------
+#: Smallest area (m^2) of a keep-out or allowed-region polygon: 1 cm^2.
+MIN_POLYGON_AREA_M2 = 1e-4
+
+
+def polygon_area(polygon: ArrayLike) -> float:
+    """Signed area (m^2) of a polygon (shoelace): positive when counter-clockwise."""
+    poly = _as_polygon(polygon)
+    x, y = poly[:, 0], poly[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+def _segments_cross(p1: FloatArray, p2: FloatArray, q1: FloatArray, q2: FloatArray) -> bool:
+    """Whether closed segments p1-p2 and q1-q2 share a point (touching counts)."""
+
+    def orient(a: FloatArray, b: FloatArray, c: FloatArray) -> float:
+        v = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+        return 0.0 if abs(v) <= 1e-15 else float(v)
+
+    def on_segment(a: FloatArray, b: FloatArray, c: FloatArray) -> bool:
+        return bool(
+            min(a[0], b[0]) - 1e-12 <= c[0] <= max(a[0], b[0]) + 1e-12
+            and min(a[1], b[1]) - 1e-12 <= c[1] <= max(a[1], b[1]) + 1e-12
+        )
+
+    d1, d2 = orient(q1, q2, p1), orient(q1, q2, p2)
+    d3, d4 = orient(p1, p2, q1), orient(p1, p2, q2)
+    if ((d1 > 0 > d2) or (d1 < 0 < d2)) and ((d3 > 0 > d4) or (d3 < 0 < d4)):
+        return True
+    return (
+        (d1 == 0 and on_segment(q1, q2, p1))
+        or (d2 == 0 and on_segment(q1, q2, p2))
+        or (d3 == 0 and on_segment(p1, p2, q1))
+        or (d4 == 0 and on_segment(p1, p2, q2))
+    )
+
+
+def polygon_problem(polygon: ArrayLike) -> str | None:
+    """Why a polygon (vertices in order, either orientation, first not repeated) cannot
+    bound a region, or None when it is simple: at least 3 vertices, no two consecutive
+    ones equal, an area of at least :data:`MIN_POLYGON_AREA_M2`, and no two edges that
+    meet except neighbours at their shared vertex."""
+    poly = _as_polygon(polygon)
+    k = poly.shape[0]
+    if k < 3:
+        return f"a polygon needs at least 3 vertices, got {k}"
+    nxt = np.roll(poly, -1, axis=0)
+    repeated = np.flatnonzero(np.all(np.abs(nxt - poly) <= 1e-12, axis=1))
+    if len(repeated):
+        i = int(repeated[0])
+        return f"vertices {i} and {(i + 1) % k} are the same point"
+    for i in range(k):
+        for j in range(i + 1, k):
+            if j == i + 1 or (i == 0 and j == k - 1):
+                continue  # neighbours share a vertex
+            if _segments_cross(poly[i], nxt[i], poly[j], nxt[j]):
+                return f"the polygon intersects itself: edges {i} and {j} meet"
+    area = abs(polygon_area(poly))
+    if area < MIN_POLYGON_AREA_M2:
+        return f"the polygon is degenerate: area {area:.2e} m^2 (at least 1e-4 m^2, 1 cm^2)"
+    return None
+
+
+def points_in_polygon(points: ArrayLike, polygon: ArrayLike) -> NDArray[np.bool_]:
+    """Whether each point ``(N, 2)`` lies inside a simple polygon (even-odd rule; either
+    orientation, concave allowed). Points on the boundary count as inside."""
+    pts = _as_points(points)
+    poly = _as_polygon(polygon)
+    a, b = poly, np.roll(poly, -1, axis=0)
+    px, py = pts[:, 0:1], pts[:, 1:2]  # (N, 1)
+    ax, ay, bx, by = a[:, 0], a[:, 1], b[:, 0], b[:, 1]  # (k,)
+    straddles = (ay > py) != (by > py)  # (N, k)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x_cross = ax + (py - ay) * (bx - ax) / (by - ay)
+    crossings = np.sum(straddles & (px < x_cross), axis=1)
+    inside: NDArray[np.bool_] = (crossings % 2) == 1
+    # the boundary itself (within 1e-9 m) is inside: closed-set semantics, as elsewhere
+    seg = _segment_closest(pts, a, b)
+    on_edge = np.min(np.sum((seg - pts[:, None, :]) ** 2, axis=2), axis=1) <= 1e-18
+    out: NDArray[np.bool_] = inside | on_edge
+    return out

@@ -18,6 +18,7 @@ from ers.scene.geometry import (
     box_slab_projection,
     convex_hull,
     point_polygon_distance,
+    points_in_polygon,
 )
 
 FloatArray = npt.NDArray[np.float64]
@@ -82,6 +83,35 @@ def table_masked(scene: Scene, points: FloatArray) -> BoolArray:
     return np.asarray(scene.table.contains(flat), dtype=bool).reshape(pts.shape[:-1])
 
 
+def keep_out_masked(scene: Scene, points: FloatArray) -> BoolArray:
+    """Cells whose base lies in one of the scene's keep-out polygons (boundary included):
+    the wheelchair must not go there, so their ERS is 0."""
+    pts = np.asarray(points, dtype=np.float64)
+    out = np.zeros(pts.shape[:-1], dtype=bool)
+    if not scene.keep_out:
+        return out
+    flat = pts.reshape(-1, 2)
+    for poly in scene.keep_out:
+        out |= points_in_polygon(flat, np.asarray(poly, dtype=np.float64)).reshape(out.shape)
+    return out
+
+
+def outside_allowed(scene: Scene, points: FloatArray) -> BoolArray:
+    """Cells outside the scene's allowed region (none when it has no region): they keep
+    their ERS but are never recommended."""
+    pts = np.asarray(points, dtype=np.float64)
+    if scene.allowed_region is None:
+        return np.zeros(pts.shape[:-1], dtype=bool)
+    region = np.asarray(scene.allowed_region, dtype=np.float64)
+    inside = points_in_polygon(pts.reshape(-1, 2), region).reshape(pts.shape[:-1])
+    return ~inside
+
+
 def zero_cells(scene: Scene, points: FloatArray) -> BoolArray:
-    """Cells that are 0 whatever the arm can do: infeasible base or table footprint."""
-    return base_infeasible(scene, points) | table_masked(scene, points)
+    """Cells that are 0 whatever the arm can do: infeasible base, table footprint, or a
+    keep-out region."""
+    return (
+        base_infeasible(scene, points)
+        | table_masked(scene, points)
+        | keep_out_masked(scene, points)
+    )

@@ -21,6 +21,7 @@ from typing import Annotated, Any
 
 import numpy as np
 from pydantic import (
+    AfterValidator,
     BaseModel,
     BeforeValidator,
     ConfigDict,
@@ -38,6 +39,7 @@ from ers.scene.geometry import (
     box_corners,
     box_intersects_vertical_cylinder,
     convex_hull,
+    polygon_problem,
     quat_to_rotation,
     rect_corners,
     rotation_z,
@@ -53,6 +55,8 @@ MAX_OBSTACLES = 64  # count, most obstacles in one scene
 MAX_TABLE_CLEARANCE_M = 1.0  # m, largest table-mask clearance
 MIN_QUATERNION_NORM = 1e-9  # (unitless) smaller quaternion norms are rejected as zero
 MAX_QUATERNION_COMPONENT = 1e6  # (unitless) larger components overflow when squared
+MAX_POLYGON_VERTICES = 64  # count, most vertices of a keep-out or allowed-region polygon
+MAX_KEEP_OUT = 32  # count, most keep-out polygons in one scene
 
 # Defaults (DESIGN §2).
 DEFAULT_TARGET_RADIUS_M = 0.04  # m
@@ -90,6 +94,26 @@ def _check_position(value: Sequence[float]) -> None:
             "position is {dist} m from the origin; at most {limit} m allowed",
             {"dist": f"{dist:.3f}", "limit": MAX_POSITION_M},
         )
+
+
+def _check_polygon(value: list[tuple[float, float]]) -> list[tuple[float, float]]:
+    if len(value) > MAX_POLYGON_VERTICES:
+        raise PydanticCustomError(
+            "polygon_too_many_vertices",
+            "a polygon has at most {limit} vertices, got {n}",
+            {"limit": MAX_POLYGON_VERTICES, "n": len(value)},
+        )
+    for vertex in value:
+        _check_position(vertex)
+    problem = polygon_problem(np.asarray(value, dtype=np.float64).reshape(-1, 2))
+    if problem is not None:
+        raise PydanticCustomError("polygon_invalid", "{problem}", {"problem": problem})
+    return value
+
+
+#: A plan-view region: [[x, y], ...] in m, 3 to 64 vertices in order (either direction,
+#: concave allowed), not self-intersecting, at least 1 cm^2.
+Polygon = Annotated[list[Vec2], AfterValidator(_check_polygon)]
 
 
 class Target(BaseModel):
@@ -312,6 +336,12 @@ class Scene(BaseModel):
     table: Table | None = None
     base_z: float = 0.0  # m, height of the arm's mounting plane
     grid: Grid = Grid()
+    #: Where the wheelchair must not put the arm's base: cells inside any of these
+    #: polygons are ERS 0, in estimates and in exact labels, and never recommended.
+    keep_out: Annotated[list[Polygon], Field(max_length=MAX_KEEP_OUT)] = []
+    #: Where the wheelchair may go: cells outside it keep their ERS but are never
+    #: recommended. None: anywhere.
+    allowed_region: Polygon | None = None
 
     @field_validator("obstacles")
     @classmethod
@@ -346,8 +376,16 @@ class Scene(BaseModel):
         return value
 
     def to_json_dict(self) -> dict[str, Any]:
-        """Plain JSON-able dict (lists, floats, None) that ``Scene.model_validate`` accepts."""
-        return self.model_dump(mode="json")
+        """Plain JSON-able dict (lists, floats, None) that ``Scene.model_validate`` accepts.
+
+        ``keep_out`` and ``allowed_region`` appear only when set, so a scene without them
+        keeps the canonical JSON and digest it had before they existed."""
+        doc = self.model_dump(mode="json")
+        if not doc.get("keep_out"):
+            doc.pop("keep_out", None)
+        if doc.get("allowed_region") is None:
+            doc.pop("allowed_region", None)
+        return doc
 
     def canonical_json(self) -> str:
         """Canonical JSON text: sorted keys, no whitespace, every field present."""
@@ -367,6 +405,8 @@ class Scene(BaseModel):
             table=self.table,
             base_z=self.base_z,
             grid=grid,
+            keep_out=list(self.keep_out),
+            allowed_region=self.allowed_region,
         )
 
     def with_obstacles(self, obstacles: Sequence[Obstacle]) -> Scene:
@@ -378,6 +418,8 @@ class Scene(BaseModel):
                 table=self.table,
                 base_z=self.base_z,
                 grid=self.grid,
+                keep_out=list(self.keep_out),
+                allowed_region=self.allowed_region,
             )
         except ValidationError as exc:
             raise SceneError(format_validation_error(exc)) from None

@@ -569,3 +569,17 @@ def test_every_setting_is_documented_in_the_service_readme():
     text = (Path(__file__).resolve().parents[2] / "service" / "README.md").read_text()
     missing = [f"ERS_{n.upper()}" for n in Settings.model_fields if f"ERS_{n.upper()}" not in text]
     assert missing == [], f"service/README.md does not list {missing}"
+
+
+def test_the_estimate_examples_are_valid_request_and_response():
+    """The OpenAPI document's example pair: a request the service accepts, and the answer
+    it gave (scripts/estimate_example.py), valid against the response model."""
+    from service.routes import ESTIMATE_REQUEST_EXAMPLE, ESTIMATE_RESPONSE_EXAMPLE
+    from service.schemas import EstimateRequest, EstimateResponse
+
+    req = EstimateRequest.model_validate(ESTIMATE_REQUEST_EXAMPLE)
+    assert req.keep_out and req.allowed_region and req.verify and req.advice
+    assert req.distance_weight > 0
+    resp = EstimateResponse.model_validate(ESTIMATE_RESPONSE_EXAMPLE)
+    assert resp.verified and resp.advice and resp.best is not None and resp.best.verified
+    assert len(resp.ers) == req.grid.ny and len(resp.ers[0]) == req.grid.nx

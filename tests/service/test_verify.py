@@ -95,3 +95,32 @@ def test_advice_ranks_first_the_obstacle_that_blocks_the_target(api: TestClient)
     assert advice[0]["max_ers_without"] > advice[1]["max_ers_without"]
     assert advice[0]["best_without"] is not None
     assert "advice" not in api.post("/v1/estimate", json=body).json()
+
+
+def test_wheelchair_constraints_over_http(api: TestClient) -> None:
+    """keep_out, allowed_region and distance_weight: errors name the field and change
+    nothing; a keep-out over the whole grid is allowed and answers best null."""
+    square = [[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]]
+    r = api.post("/v1/estimate", json={**ESTIMATE_SCENE, "distance_weight": 0.5})
+    assert r.status_code == 422
+    assert r.json()["errors"][0]["field"] == "distance_weight"
+    assert "current_position" in r.json()["errors"][0]["message"]
+    r = api.post("/v1/estimate", json={**ESTIMATE_SCENE, "keep_out": [[[0, 0], [1, 0]]]})
+    assert r.status_code == 422 and r.json()["errors"][0]["field"] == "keep_out.0"
+    bad_vertex = [[0, 0], [1, 0], [1, "x"]]
+    r = api.post("/v1/estimate", json={**ESTIMATE_SCENE, "allowed_region": bad_vertex})
+    assert r.status_code == 422 and r.json()["errors"][0]["field"] == "allowed_region.2.1"
+    whole = api.post("/v1/estimate", json={**ESTIMATE_SCENE, "keep_out": [square]})
+    assert whole.status_code == 200, whole.text
+    doc = whole.json()
+    assert doc["best"] is None and any("keep-out" in w for w in doc["warnings"])
+    verified = api.post(
+        "/v1/estimate", json={**ESTIMATE_SCENE, "keep_out": [square], "verify": {"top_k": 2}}
+    ).json()
+    assert verified["best"] is None and verified["verified"] == []
+    region = [[-1.0, -1.0], [0.0, -1.0], [0.0, 0.0], [-1.0, 0.0]]
+    body = {**ESTIMATE_SCENE, "allowed_region": region, "current_position": [-0.9, -0.9]}
+    near = api.post("/v1/estimate", json={**body, "distance_weight": 2.0}).json()
+    assert near["best"] is not None and near["best"]["x"] <= 0 and near["best"]["y"] <= 0
+    png = api.post("/v1/estimate/png", json={**body, "keep_out": [region]})
+    assert png.status_code == 200 and png.content[:8] == b"\x89PNG\r\n\x1a\n"
