@@ -146,10 +146,27 @@ def cmd_label(args: argparse.Namespace) -> int:
     return 0
 
 
+def _with_best(doc: dict[str, Any]) -> dict[str, Any]:
+    """An exact label gets its ``best`` by the estimate's rule (best 3 x 3 neighbourhood
+    of the exact ERS), so that the star marks the same kind of cell in both pictures."""
+    from ers.estimate.placement import recommend
+
+    if "best" not in doc:
+        ers = np.asarray(doc["ers"], dtype=np.float64)
+        cands = recommend(doc["x"], doc["y"], ers, np.zeros_like(ers), top_k=1)
+        doc["best"] = None if not cands else {"x": cands[0].x, "y": cands[0].y}
+    return doc
+
+
 def cmd_plot(args: argparse.Namespace) -> int:
     from ers.plot import load_label, plot_label
 
-    label = load_label(Path(args.label))
+    extra = None
+    if args.scene is not None:
+        from ers.scene import load_scene
+
+        extra = load_scene(Path(args.scene)).to_json_dict()
+    label = _with_best(load_label(Path(args.label), scene=extra))
     if args.style == "paper":
         plot_label(label, Path(args.out), title=args.title)
     else:
@@ -215,7 +232,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
     if args.exact:
         result = run_label(scene, args)
         _write_json(out / "label.json", result.to_json())
-        plot_label(result.to_json(), out / "heatmap.png", title="Example scene: exact ERS")
+        plot_label(
+            _with_best(result.to_json()), out / "heatmap.png", title="Example scene: exact ERS"
+        )
         (out / "compare.png").write_bytes(render_comparison(result, np.asarray(doc["ers"])))
         print(f"labelled the example scene exactly in {result.provenance['seconds']:.1f} s")
         written += [out / "label.json", out / "heatmap.png", out / "compare.png"]
@@ -328,12 +347,17 @@ def cmd_estimate(args: argparse.Namespace) -> int:
 
     if args.paths and not args.verify:
         raise ErsError("--paths needs --verify K (K candidates to plan exactly)")
+    if not 0.0 <= args.distance_weight <= 10.0:
+        raise ErsError(f"--distance-weight must be within 0..10 (1/m), got {args.distance_weight}")
+    if args.distance_weight > 0 and current is None:
+        raise ErsError("--distance-weight needs --current X Y (the wheelchair's position, m)")
     doc = estimate_document(
         est,
         scene,
         top_k=candidates_needed(args.top_k, args.verify),
         current_xy=current,
         model_version=version,
+        distance_weight=args.distance_weight,
     )
     if args.verify:
         from ers.exact import ExactLabeller
@@ -353,6 +377,7 @@ def cmd_estimate(args: argparse.Namespace) -> int:
                 with_paths=args.paths,
                 current_xy=current,
                 top_k=args.top_k,
+                distance_weight=args.distance_weight,
             )
             doc["verify_ms"] = round(1e3 * (time.perf_counter() - t0), 1)
     else:
@@ -366,6 +391,7 @@ def cmd_estimate(args: argparse.Namespace) -> int:
                 f"advice: without obstacle {a['obstacle']} the best estimated ERS would be "
                 f"{a['max_ers_without']:.3f}"
             )
+    doc["scene"] = scene.to_json_dict()  # so that `ers plot` can draw the file alone
     _write_json(Path(args.out), doc)
     if args.png:
         png = render_png(doc, title=f"Estimated ERS ({version})", scene=scene)
@@ -599,8 +625,15 @@ def build_parser() -> argparse.ArgumentParser:
     _add_label_options(label)
     label.set_defaults(func=cmd_label)
 
-    plot = sub.add_parser("plot", help="heatmap picture of a label JSON file")
-    plot.add_argument("label", help="label JSON file (from ers label)")
+    plot = sub.add_parser("plot", help="heatmap picture of a label or estimate JSON file")
+    plot.add_argument(
+        "label", help="label JSON file (ers label) or estimate JSON file (ers estimate)"
+    )
+    plot.add_argument(
+        "--scene",
+        default=None,
+        help="scene JSON file, for an estimate file without one (e.g. saved from the API)",
+    )
     plot.add_argument("--out", required=True, help="PNG file to write")
     plot.add_argument("--title", default=None)
     plot.add_argument(
@@ -662,6 +695,14 @@ def build_parser() -> argparse.ArgumentParser:
         type=_finite_float,
         metavar=("X", "Y"),
         help="current wheelchair position (m), breaks ties",
+    )
+    estimate.add_argument(
+        "--distance-weight",
+        type=_finite_float,
+        default=0.0,
+        metavar="W",
+        help="1/m, 0..10: rank by score - W x distance to --current (needs it); keep-out "
+        "and allowed regions come from the scene JSON (keep_out, allowed_region)",
     )
     estimate.add_argument("--model", default=None, help="model version (default: active)")
     estimate.add_argument("--store", default=None, help=store_help)
