@@ -83,6 +83,9 @@ def environ_has(pid: int, needle: bytes) -> bool:
         return False
 
 
+_SERVES: list[Serve] = []  # stopped if the soak itself fails, so that nothing is left
+
+
 class Serve:
     """One ``ers serve`` on a data dir, started and restarted by the soak."""
 
@@ -91,6 +94,7 @@ class Serve:
         self.url = f"http://127.0.0.1:{port}"
         self.proc: subprocess.Popen[bytes] | None = None
         self.log = open(data.parent / "serve.log", "ab")  # noqa: SIM115
+        _SERVES.append(self)
 
     def start(self, timeout_s: float = 600) -> float:
         env = dict(os.environ)
@@ -451,4 +455,11 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    try:
+        raise SystemExit(main())
+    except BaseException as exc:
+        if not isinstance(exc, SystemExit):
+            for s in _SERVES:  # the soak failed: stop what it started, then say why
+                if s.proc is not None and s.proc.poll() is None:
+                    s.group_kill(signal.SIGTERM)
+        raise
