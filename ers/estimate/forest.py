@@ -39,27 +39,6 @@ def _predict(
             out[t, i] = value[node]
 
 
-@numba.njit(cache=True, nogil=True)  # type: ignore[misc]
-def _predict_packed(
-    x: Any, packed: Any, threshold: Any, value: Any, roots: Any, out: Any
-) -> None:  # pragma: no cover - compiled
-    # packed[node] = (feature, threshold bits, right child or -1 for a leaf); the left child
-    # of an internal node is the next node (depth-first order), so one node is one 12-byte
-    # record: one cache line read per level instead of four arrays' worth
-    n_trees = roots.shape[0]
-    n = x.shape[0]
-    for t in range(n_trees):
-        root = roots[t]
-        for i in range(n):
-            node = root
-            while packed[node, 2] >= 0:
-                if x[i, packed[node, 0]] <= threshold[node, 1]:
-                    node += 1
-                else:
-                    node = packed[node, 2]
-            out[t, i] = value[node]
-
-
 #: The arrays of a forest, their dtypes: what a model artifact stores (format 3).
 ARRAYS = {
     "feature": np.int8,
@@ -99,18 +78,6 @@ class CompactForest:
         self.right = right
         self.value = value
         self.roots = roots
-        internal = left >= 0
-        idx = np.flatnonzero(internal)
-        # depth-first order (every internal node's left child is the next node), as
-        # scikit-learn builds trees: then the packed traversal can be used
-        self._depth_first = bool(np.all(left[idx] == idx + 1))
-        if self._depth_first:
-            packed = np.empty((len(left), 3), dtype=np.int32)
-            packed[:, 0] = feature
-            packed[:, 1] = threshold.view(np.int32)
-            packed[:, 2] = np.where(internal, right, -1)
-            self._packed = packed
-            self._packed_thr = packed.view(np.float32)  # the same memory, as float32
 
     @classmethod
     def from_sklearn(cls, trees: list[Any], cols: list[npt.NDArray[np.int64]]) -> CompactForest:
@@ -211,9 +178,7 @@ class CompactForest:
         """(n_trees, N) outputs for a float32 (N, n_features) matrix."""
         x = np.ascontiguousarray(x, dtype=np.float32)
         out = np.empty((self.n_trees, len(x)), dtype=np.float64)
-        if len(x) and self._depth_first:
-            _predict_packed(x, self._packed, self._packed_thr, self.value, self.roots, out)
-        elif len(x):
+        if len(x):
             _predict(
                 x, self.feature, self.threshold, self.left, self.right, self.value, self.roots, out
             )
