@@ -50,6 +50,12 @@ DEFAULT_FEATURES = ALL_FEATURES
 #: keeps Type 3 errors (act = 0, est > 0) rare. 0.05 is 0.7 of one direction's step
 #: (1 / 14); it was chosen on a split of the training set, never on the evaluation set.
 DEFAULT_ZERO_BELOW = 0.05
+#: Fewest training cells in a leaf. Chosen on a split of the training set, never on the
+#: evaluation set (bench/tune_trees.py, report/tuning.md): of 1, 3, 5, 10 and 20, 10 had
+#: the lowest held-out mean ARE and Type 3 rate, with 4.5 x fewer nodes than 1 (fully
+#: grown trees, the default until 2026-12-16), so the trees of an estimate take 2.7 x
+#: less time.
+DEFAULT_MIN_SAMPLES_LEAF = 10
 #: Version of the artifact layout written by ``ErsEstimator.to_bytes``. 3: the compact
 #: forest's own arrays (loaded with numpy alone); 2: scikit-learn's private tree state,
 #: refused on load, converted by ``ers models migrate`` (:func:`migrate_artifact`).
@@ -187,7 +193,7 @@ class ErsEstimator:
         *,
         n_estimators: int = 200,
         feature_names: Sequence[str] = DEFAULT_FEATURES,
-        min_samples_leaf: int = 1,
+        min_samples_leaf: int = DEFAULT_MIN_SAMPLES_LEAF,
         random_state: int = 0,
         n_jobs: int | None = None,
         zero_below: float = DEFAULT_ZERO_BELOW,
