@@ -234,6 +234,7 @@ def render_comparison(label: Any, est: Any, *, title: str | None = None) -> byte
     try:
         for ax, val, name in ((axes[0], act, "exact ERS"), (axes[1], est, "estimated ERS")):
             im = _imshow_ers(ax, val, extent)
+            _draw_cannot_stand(ax, label.scene, x, y, extent)
             draw_scene(ax, label.scene)
             ax.set_title(name)
             ax.set_xlabel("x (m)")
