@@ -4,8 +4,10 @@
                                    [--skip-label] [--skip-estimate] [--data-dir DIR]
 
 1. Latency of ``POST /v1/estimate`` over loopback from one client (httpx, keep-alive):
-   20 x 20 and 100 x 100 grids, JSON and PNG; p50 / p99 / max over ``--requests`` after a
-   warm-up. Targets: 20 x 20 JSON p50 <= 10 ms and p99 <= 30 ms; 100 x 100 JSON p50 <= 150 ms.
+   20 x 20 and 100 x 100 grids, JSON and PNG, each computed (a new scene every request),
+   moving (the same scene, a new current_position: the grid is reused) and repeated (the
+   response cache); p50 / p99 / max over ``--requests`` after a warm-up. Targets: 20 x 20
+   JSON p50 <= 10 ms and p99 <= 30 ms; 100 x 100 JSON p50 <= 150 ms.
 2. Wall time of labelling one default 20 x 20 scene through the queue with 1 and with 2
    workers, and their ratio (target <= 0.6). Needs its own servers (not with --url).
 
@@ -106,8 +108,10 @@ def _pct(values: list[float], q: float) -> float:
 def bench_estimate(url: str, n_requests: int) -> None:
     print(f"\nPOST /v1/estimate, one client, keep-alive, {n_requests} requests after warm-up")
     print(
-        "computed: every request differs (current_position moves 1 mm), so each is "
-        "estimated; repeated: the same request, answered from the response cache"
+        "computed: every request's scene differs (an obstacle moves 1 mm), so each is "
+        "estimated; moving: the same scene with current_position moving 1 mm, so the "
+        "grid is reused and only the ranking computed; repeated: the same request, "
+        "answered from the response cache"
     )
     print(
         f"{'grid':>9} {'format':>6} {'requests':>9} {'p50 ms':>8} {'p99 ms':>8} {'max ms':>8} "
@@ -116,13 +120,18 @@ def bench_estimate(url: str, n_requests: int) -> None:
     with httpx.Client(base_url=url, timeout=60) as client:
         for n in (20, 100):
             for fmt, accept in (("json", "application/json"), ("png", "image/png")):
-                for kind in ("computed", "repeated"):
+                for kind in ("computed", "moving", "repeated"):
                     count = n_requests if fmt == "json" else max(20, n_requests // 4)
                     times: list[float] = []
                     server: list[float] = []
                     for i in range(count + 10):
                         body = dict(SCENE, grid={"nx": n, "ny": n})
                         if kind == "computed":
+                            obstacles = [dict(o) for o in SCENE["obstacles"]]
+                            c = obstacles[0]["center"]
+                            obstacles[0]["center"] = [c[0] + 0.001 * i, c[1], c[2]]
+                            body["obstacles"] = obstacles
+                        elif kind == "moving":
                             body["current_position"] = [0.0, -0.5 + 0.001 * i]
                         t0 = time.perf_counter()
                         r = client.post("/v1/estimate", json=body, headers={"Accept": accept})
@@ -130,7 +139,7 @@ def bench_estimate(url: str, n_requests: int) -> None:
                         r.raise_for_status()
                         if i >= 10:
                             times.append(dt)
-                            if fmt == "json" and kind == "computed":
+                            if fmt == "json" and kind != "repeated":
                                 server.append(float(r.json()["elapsed_ms"]))
                     srv = f"{statistics.median(server):9.1f}" if server else f"{'-':>9}"
                     print(

@@ -90,6 +90,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         responses=ResponseCache(
             settings.estimate_cache_entries, settings.estimate_cache_mib * 1024 * 1024
         ),
+        grids=ResponseCache(
+            settings.estimate_cache_entries,
+            settings.estimate_cache_mib * 1024 * 1024,
+            size=lambda e: int(e.ers.nbytes + e.std.nbytes) + 256,
+        ),
         verifier=Verifier(settings.verify_processes, settings.verify_timeout_s),
         cursors=CursorCodec(settings.data_dir / "cursor.key"),
     )

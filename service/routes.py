@@ -333,9 +333,17 @@ def _estimate(state: ServiceState, body: EstimateRequest, png: bool) -> Response
         return Response(cached, media_type=media, headers={"X-ERS-Cache": "hit", **VARY})
     scene = body.to_scene()
     verify_k = body.verify.top_k if body.verify is not None else 0
+    # the grid depends on the model and the scene alone: a moving wheelchair re-posts an
+    # unchanged scene with a new current_position, and only the ranking changes
+    grid_key = state.grids.key(model.manifest.version, "grid", scene.canonical_json())
+    grid = state.grids.get(grid_key)
+    if grid is None:
+        grid = model.estimator.estimate(scene)
+        state.grids.put(grid_key, grid)
     doc = estimate_document(
         model.estimator,
         scene,
+        precomputed=grid,
         top_k=candidates_needed(body.top_k, verify_k),
         current_xy=body.current_position,
         model_version=model.manifest.version,

@@ -81,7 +81,8 @@ class Settings(CoreSettings):
         ``store_queue``, served only by workers that see this data dir (``ers serve``'s).
     estimate_cache_entries, estimate_cache_mib:
         Estimate answers kept per API process for repeated identical requests (0: off),
-        and the most memory they may take (MiB). See :mod:`service.response_cache`.
+        and the most memory they may take (MiB); the same bounds, separately, for the
+        estimated grids kept by scene. See :mod:`service.response_cache`.
     """
 
     model_config = SettingsConfigDict(env_prefix="ERS_", extra="ignore")

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 from redis import Redis
 
+from ers.estimate.estimator import Estimate
 from model_store import ModelStore
 from model_store.labels import LabelStore
 from service.metrics import ServiceMetrics
@@ -32,6 +33,7 @@ class ServiceState:
     metrics: ServiceMetrics
     redis: Redis | None
     jobs: JobQueue | None
-    responses: ResponseCache
+    responses: ResponseCache[bytes]
+    grids: ResponseCache[Estimate]
     verifier: Verifier
     cursors: CursorCodec

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from ers.estimate.estimator import ErsEstimator
+from ers.estimate.estimator import ErsEstimator, Estimate
 from ers.estimate.placement import recommend
 from ers.scene import Grid, Scene
 from ers.scene.masks import outside_allowed
@@ -30,9 +30,13 @@ def estimate_document(
     current_xy: Sequence[float] | None = None,
     model_version: str | None = None,
     distance_weight: float = 0.0,
+    precomputed: Estimate | None = None,
 ) -> dict[str, Any]:
+    """The estimate document of ``scene``; ``precomputed`` is the grid's estimate when the
+    caller already has it (the service keeps them by scene: only the ranking depends on
+    ``current_position`` and ``distance_weight``)."""
     t0 = time.perf_counter()
-    est = estimator.estimate(scene, grid)
+    est = precomputed if precomputed is not None else estimator.estimate(scene, grid)
     allowed = None
     if scene.allowed_region is not None:
         g = grid or scene.grid

@@ -10,6 +10,8 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 
+from ers.estimate.document import estimate_document
+from ers.scene import parse_scene
 from model_store import ModelStore
 from service.app import create_app
 from tests.service.conftest import ESTIMATE_SCENE, admin, make_settings, served_version
@@ -440,6 +442,37 @@ def test_repeated_estimates_are_answered_from_the_cache(api: TestClient):
     assert other.headers["X-ERS-Cache"] == "miss" and len(other.json()["candidates"]) == 2
     png = api.post("/v1/estimate", json=body, headers={"accept": "image/png"})
     assert png.headers["X-ERS-Cache"] == "miss" and png.content.startswith(b"\x89PNG")
+
+
+def test_a_moving_wheelchair_reuses_the_grid_of_an_unchanged_scene(api: TestClient):
+    """Only the ranking depends on current_position: the grid is estimated once per scene
+    and model, and the answer equals a fresh estimate's."""
+    state = api.app.state.ers  # type: ignore[attr-defined]
+    calls: list[int] = []
+    estimator = state.models.current().estimator
+    real = estimator.estimate
+
+    def counting(*args: Any, **kwargs: Any) -> Any:
+        calls.append(1)
+        return real(*args, **kwargs)
+
+    estimator.estimate = counting
+    try:
+        body = scene()
+        docs = [
+            api.post("/v1/estimate", json={**body, "current_position": [0.5 - 0.1 * i, -0.6]})
+            for i in range(4)
+        ]
+        assert all(r.status_code == 200 for r in docs)
+        assert all(r.headers["X-ERS-Cache"] == "miss" for r in docs)
+        assert len(calls) == 1
+        moved = {**body, "obstacles": [{**body["obstacles"][0], "yaw": 0.1}]}
+        api.post("/v1/estimate", json=moved)
+        assert len(calls) == 2  # another scene: estimated again
+    finally:
+        estimator.estimate = real
+    fresh = estimate_document(estimator, parse_scene(body), current_xy=(0.2, -0.6))
+    assert docs[3].json()["ers"] == fresh["ers"] and docs[3].json()["best"] == fresh["best"]
 
 
 def test_the_response_cache_is_bounded() -> None:
