@@ -50,6 +50,15 @@ def _scenes(n: int, seed0: int) -> list[dict[str, Any]]:
     return [random_scene(1 + i % 9, seed0 + i).to_json_dict() for i in range(n)]
 
 
+def _nudged(scene: dict[str, Any], i: int) -> dict[str, Any]:
+    """The scene with its first obstacle raised by i micrometres: a new scene for every
+    request, so each plain estimate is computed (the service keeps grids by scene)."""
+    obstacles = [dict(o) for o in scene["obstacles"]]
+    c = obstacles[0]["center"]
+    obstacles[0]["center"] = [c[0], c[1], c[2] + 1e-6 * i]
+    return {**scene, "obstacles": obstacles}
+
+
 def _plain_clients(
     url: str, clients: int, duration_s: float, scenes: list[dict[str, Any]]
 ) -> list[float]:
@@ -61,7 +70,7 @@ def _plain_clients(
         with httpx.Client(base_url=url, timeout=30) as c:
             i = 0
             while time.monotonic() < stop:
-                body = {**scenes[(k * 997 + i) % len(scenes)], "current_position": [0, -i * 1e-4]}
+                body = _nudged(scenes[(k * 997 + i) % len(scenes)], k * 100_000 + i)
                 i += 1
                 t0 = time.perf_counter()
                 r = c.post("/v1/estimate", json=body)
@@ -136,8 +145,7 @@ def main() -> int:
                 i = 0
                 while not stop[0]:
                     t0 = time.perf_counter()
-                    body = {**scenes[i % len(scenes)], "verify": {"top_k": 5}}
-                    body["current_position"] = [0, -i * 1e-4]
+                    body = {**_nudged(scenes[i % len(scenes)], 900_000 + i), "verify": {"top_k": 5}}
                     c.post("/v1/estimate", json=body)
                     vtimes.append(time.perf_counter() - t0)
                     i += 1
