@@ -338,10 +338,14 @@ class Scene(BaseModel):
     grid: Grid = Grid()
     #: Where the wheelchair must not put the arm's base: cells inside any of these
     #: polygons are ERS 0, in estimates and in exact labels, and never recommended.
-    keep_out: Annotated[list[Polygon], Field(max_length=MAX_KEEP_OUT)] = []
+    #: (Left out of the serialised scene when empty, like ``allowed_region`` when None, so
+    #: a scene without them keeps the JSON and digest it had before they existed.)
+    keep_out: Annotated[
+        list[Polygon], Field(max_length=MAX_KEEP_OUT, exclude_if=lambda v: not v)
+    ] = []
     #: Where the wheelchair may go: cells outside it keep their ERS but are never
     #: recommended. None: anywhere.
-    allowed_region: Polygon | None = None
+    allowed_region: Annotated[Polygon | None, Field(exclude_if=lambda v: v is None)] = None
 
     @field_validator("obstacles")
     @classmethod
@@ -380,12 +384,7 @@ class Scene(BaseModel):
 
         ``keep_out`` and ``allowed_region`` appear only when set, so a scene without them
         keeps the canonical JSON and digest it had before they existed."""
-        doc = self.model_dump(mode="json")
-        if not doc.get("keep_out"):
-            doc.pop("keep_out", None)
-        if doc.get("allowed_region") is None:
-            doc.pop("allowed_region", None)
-        return doc
+        return self.model_dump(mode="json")
 
     def canonical_json(self) -> str:
         """Canonical JSON text: sorted keys, no whitespace, every field present."""
