@@ -117,6 +117,7 @@ def bench_estimate(url: str, n_requests: int) -> None:
         f"{'grid':>9} {'format':>6} {'requests':>9} {'p50 ms':>8} {'p99 ms':>8} {'max ms':>8} "
         f"{'server ms':>9}"
     )
+    fresh = 0  # every computed request of the whole run gets a scene of its own
     with httpx.Client(base_url=url, timeout=60) as client:
         for n in (20, 100):
             for fmt, accept in (("json", "application/json"), ("png", "image/png")):
@@ -127,9 +128,10 @@ def bench_estimate(url: str, n_requests: int) -> None:
                     for i in range(count + 10):
                         body = dict(SCENE, grid={"nx": n, "ny": n})
                         if kind == "computed":
+                            fresh += 1
                             obstacles = [dict(o) for o in SCENE["obstacles"]]
                             c = obstacles[0]["center"]
-                            obstacles[0]["center"] = [c[0] + 0.001 * i, c[1], c[2]]
+                            obstacles[0]["center"] = [c[0], c[1], c[2] + 1e-6 * fresh]
                             body["obstacles"] = obstacles
                         elif kind == "moving":
                             body["current_position"] = [0.0, -0.5 + 0.001 * i]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import hmac
 import json
+import time
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Annotated, Any
@@ -331,6 +332,7 @@ def _estimate(state: ServiceState, body: EstimateRequest, png: bool) -> Response
     cached = state.responses.get(key)
     if cached is not None:
         return Response(cached, media_type=media, headers={"X-ERS-Cache": "hit", **VARY})
+    t0 = time.perf_counter()
     scene = body.to_scene()
     verify_k = body.verify.top_k if body.verify is not None else 0
     # the grid depends on the model and the scene alone: a moving wheelchair re-posts an
@@ -349,6 +351,7 @@ def _estimate(state: ServiceState, body: EstimateRequest, png: bool) -> Response
         model_version=model.manifest.version,
         distance_weight=body.distance_weight,
     )
+    doc["elapsed_ms"] = round(1e3 * (time.perf_counter() - t0), 3)  # the grid's time too
     apply_verification(
         doc,
         scene,
