@@ -14,7 +14,7 @@ import numpy as np
 from ers.estimate.estimator import ErsEstimator
 from ers.estimate.placement import recommend
 from ers.scene import Grid, Scene
-from ers.scene.masks import outside_allowed
+from ers.scene.masks import allowed_cells
 
 
 def obstacle_advice(
@@ -24,9 +24,7 @@ def obstacle_advice(
     (ties: the lower obstacle index). ``best_without`` is ``{x, y}`` (m) or null; both
     count only cells the wheelchair may use (outside keep-out, inside the allowed region)."""
     out: list[dict[str, Any]] = []
-    allowed = None
-    if scene.allowed_region is not None:
-        allowed = ~outside_allowed(scene, (grid or scene.grid).points())
+    allowed = allowed_cells(scene, (grid or scene.grid).points())
     for i in range(len(scene.obstacles)):
         rest = [ob for j, ob in enumerate(scene.obstacles) if j != i]
         est = estimator.estimate(scene.model_copy(update={"obstacles": rest}), grid)

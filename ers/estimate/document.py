@@ -16,7 +16,7 @@ import numpy as np
 from ers.estimate.estimator import ErsEstimator, Estimate
 from ers.estimate.placement import recommend
 from ers.scene import Grid, Scene
-from ers.scene.masks import outside_allowed
+from ers.scene.masks import allowed_cells
 
 DEFAULT_TOP_K = 5
 
@@ -37,10 +37,7 @@ def estimate_document(
     ``current_position`` and ``distance_weight``)."""
     t0 = time.perf_counter()
     est = precomputed if precomputed is not None else estimator.estimate(scene, grid)
-    allowed = None
-    if scene.allowed_region is not None:
-        g = grid or scene.grid
-        allowed = ~outside_allowed(scene, g.points())
+    allowed = allowed_cells(scene, (grid or scene.grid).points())
     cands = recommend(
         est.x,
         est.y,

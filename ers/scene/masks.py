@@ -107,6 +107,11 @@ def outside_allowed(scene: Scene, points: FloatArray) -> BoolArray:
     return ~inside
 
 
+def allowed_cells(scene: Scene, points: FloatArray) -> BoolArray | None:
+    """Cells the recommendation may pick by the allowed region (None: no region, all)."""
+    return None if scene.allowed_region is None else ~outside_allowed(scene, points)
+
+
 def zero_cells(scene: Scene, points: FloatArray) -> BoolArray:
     """Cells that are 0 whatever the arm can do: infeasible base, table footprint, or a
     keep-out region."""
