@@ -21,6 +21,8 @@ from ers.exact import (
     rrt_connect,
     start_configuration,
 )
+from ers.exact.capability import goals_key
+from ers.exact.labeller import bound_key
 from ers.robot import arm
 from ers.robot.world import get_world
 from ers.scene import Grid, Obstacle, Scene, Table
@@ -404,3 +406,33 @@ def test_computing_goals_mid_label_keeps_the_scene_in_the_world(
     # and the arm placed inside the obstacle is in collision again
     world.set_base(0.3, -0.3, 0.0)
     assert not world.is_valid(np.zeros(6) + np.array([0, math.pi, math.pi, 0, math.pi, 0]))
+
+
+def test_the_scene_search_finds_a_sliver_of_roll_the_cached_goals_step_over() -> None:
+    """Truth-test scene 880101: from cell (14, 3) the top-side direction 5 works only in a
+    sliver of roll at the edge of the window where the hand fits (about 233 degrees);
+    neither goal tier holds a goal there, the scene search does (found by the oracle)."""
+    scene = random_scene(3, seed=880101)
+    without = cell_paths(scene, 14, 3, config=PlannerConfig(scene_search=0))
+    with_search = cell_paths(scene, 14, 3, config=PlannerConfig())
+    assert 5 not in without
+    assert 5 in with_search
+    assert set(without) <= set(with_search)
+    path = with_search[5]
+    world = get_world()
+    world.set_scene(scene)
+    pts = scene.grid.points()
+    world.set_base(float(pts[14, 3, 0]), float(pts[14, 3, 1]), scene.base_z)
+    for a, b in zip(path[:-1], path[1:], strict=True):
+        for t in np.linspace(0, 1, 1 + math.ceil(np.linalg.norm(b - a) / 0.005)):
+            assert world.is_valid_independent(a + t * (b - a))
+
+
+def test_scene_fields_leave_the_bound_key_alone() -> None:
+    """The scene search acts only among obstacles: changing it keeps the empty-scene bound
+    (minutes per grid) and the goal cache."""
+    target = Scene().target
+    a, b = PlannerConfig(), PlannerConfig(scene_search=0, scene_seeds=5, max_scene_goals=7)
+    assert bound_key(target, 0.0, a) == bound_key(target, 0.0, b)
+    assert goals_key(target, 0.0, a) == goals_key(target, 0.0, b)
+    assert a.digest() != b.digest()

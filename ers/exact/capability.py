@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from ers.exact.config import LABELLER_VERSION, PlannerConfig, cache_dir, digest
+from ers.exact.config import GOALS_VERSION, PlannerConfig, cache_dir, digest
 from ers.fileio import atomic_write_bytes
 from ers.robot import arm
 from ers.scene import Grid, Scene, Target
@@ -97,6 +97,10 @@ class CellGoals:
 
     goals: FloatArray
     repair: FloatArray
+    #: roll bin of every goal (:func:`ers.robot.hand.goal_roll_bins`; -1 for padding and
+    #: imprecise goals), (17, max_goals) and (17, max_repair); computed on load, not stored
+    goal_bins: npt.NDArray[np.int64] | None = None
+    repair_bins: npt.NDArray[np.int64] | None = None
 
     def cached(self, k: int) -> FloatArray:
         g = self.goals[k]
@@ -105,6 +109,31 @@ class CellGoals:
     def repairs(self, k: int) -> FloatArray:
         g = self.repair[k]
         return np.asarray(g[~np.isnan(g[:, 0])], dtype=np.float64)
+
+    def cached_bins(self, k: int) -> npt.NDArray[np.int64]:
+        assert self.goal_bins is not None
+        return np.asarray(self.goal_bins[k][~np.isnan(self.goals[k, :, 0])])
+
+    def repair_bins_of(self, k: int) -> npt.NDArray[np.int64]:
+        assert self.repair_bins is not None
+        return np.asarray(self.repair_bins[k][~np.isnan(self.repair[k, :, 0])])
+
+    def with_bins(
+        self, target: Target, base_z: float, xy: tuple[float, float], standoff_m: float
+    ) -> CellGoals:
+        """This cell's goals with the roll bin of every goal (for the hand table)."""
+        from ers.robot.hand import goal_roll_bins
+
+        base = np.array([xy[0], xy[1], base_z])
+        pos = grasp_positions(target, standoff_m) - base[None, :]
+        bins = []
+        for arr in (self.goals, self.repair):
+            out = np.full(arr.shape[:2], -1, dtype=np.int64)
+            for k in range(N_DIRECTIONS):
+                ok = ~np.isnan(arr[k, :, 0])
+                out[k, ok] = goal_roll_bins(arr[k, ok], k, pos[k])
+            bins.append(out)
+        return CellGoals(self.goals, self.repair, bins[0], bins[1])
 
     def has_any(self, k: int) -> bool:
         return bool(~np.isnan(self.goals[k, 0, 0]) or ~np.isnan(self.repair[k, 0, 0]))
@@ -116,12 +145,14 @@ def solve_directions(
     seeds: FloatArray,
     config: PlannerConfig,
     only: npt.NDArray[np.bool_] | None = None,
+    *,
+    max_iter: int = 100,
 ) -> tuple[FloatArray, npt.NDArray[np.bool_], npt.NDArray[np.int64], npt.NDArray[np.int64]]:
     """IK of every (reachable direction, roll) from every seed, checked by FK.
 
     ``pos`` (17, 3) are the grasp positions in the base frame (m); ``only`` limits the
-    directions solved. Returns q (M, 6), ok (M,), the direction (M,) and roll index (M,)
-    of each solution.
+    directions solved; ``max_iter`` caps the solver's iterations. Returns q (M, 6), ok
+    (M,), the direction (M,) and roll index (M,) of each solution.
     """
     shoulder = np.array([0.0, 0.0, arm.SHOULDER_HEIGHT_M])
     reach = np.linalg.norm(pos - shoulder, axis=-1) <= arm.REACH_M + config.pos_tol_m
@@ -135,7 +166,7 @@ def solve_directions(
     n_r = len(rolls)
     flat_rot = rot.reshape(-1, 3, 3)
     flat_pos = np.repeat(pos[dirs], n_r, axis=0)
-    q, _ = arm.solve_ik(flat_pos, flat_rot, seeds)  # (D*R, S, 6)
+    q, _ = arm.solve_ik(flat_pos, flat_rot, seeds, max_iter=max_iter)  # (D*R, S, 6)
     pose = arm.fk(q)
     perr = np.linalg.norm(pose[..., :3, 3] - flat_pos[:, None, :], axis=-1)
     zerr = np.arccos(
@@ -260,7 +291,7 @@ def goals_key(target: Target, base_z: float, config: PlannerConfig) -> str:
     return digest(
         {
             "kind": "goals",
-            "labeller": LABELLER_VERSION,
+            "labeller": GOALS_VERSION,
             "arm": arm.arm_model_hash(),
             "target": target.model_dump(),
             "base_z": base_z,
@@ -328,6 +359,7 @@ def cell_goals(
             check=_check(key, tag, found.goals, found.repair),
         )
         atomic_write_bytes(path, buf.getvalue())
+    found = found.with_bins(target, base_z, xy, config.standoff_m)
     _MEMO[(key, tag)] = found
     if len(_MEMO) > _MEMO_CELLS:
         _MEMO.popitem(last=False)

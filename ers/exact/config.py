@@ -22,8 +22,14 @@ from ers.settings import core_settings
 #: Bumped whenever a change to the labeller can change a label; part of every cache key
 #: and of the provenance of every label. 2: dense roll goals, goal repair, path repair,
 #: a stronger empty-scene bound. 3: a larger repair pool (24 seeds, 128 goals), which
-#: the truth test showed recovers about half of the pairs version 2 missed.
-LABELLER_VERSION = "3"
+#: the truth test showed recovers about half of the pairs version 2 missed. 4: the scene
+#: goal search (goals solved in the scene at the rolls where the open hand fits between the
+#: obstacles), which finds the narrow roll windows that the cached rolls step over.
+LABELLER_VERSION = "4"
+#: Version of what the capability cache holds (IK goals) and of the empty-scene bound:
+#: version 4 changed neither, so their caches (minutes per grid) stay valid.
+GOALS_VERSION = "3"
+BOUND_VERSION = "3"
 
 #: Fields that fix the capability cache (IK goals); the others only change planning.
 GOAL_FIELDS = (
@@ -38,6 +44,8 @@ GOAL_FIELDS = (
     "rot_tol_rad",
     "seed",
 )
+#: Fields that only change what happens among obstacles: not part of the bound's key.
+SCENE_FIELDS = ("scene_search", "scene_seeds", "max_scene_goals")
 
 
 @dataclass(frozen=True)
@@ -73,6 +81,20 @@ class PlannerConfig:
         IK seeds of the goal-repair search (another random stream than ``ik_seeds``).
     max_repair_goals:
         Distinct repair goals kept per (cell, direction), not duplicating cached ones.
+    scene_search:
+        Rolls per window of the scene goal search (0 turns it off). For a (cell,
+        direction) that neither goal tier reached, when the open hand at the grasp is
+        blocked at some rolls but fits at others (the hand pose does not depend on the
+        cell), IK is solved in the scene at the two edges of each window of rolls where
+        the hand fits (half a degree inside) and, above 2, at rolls spread between them
+        (one per 2.5 degrees of window), seeded from the pair's cached goals nearest in
+        roll. Where the hand only just fits, the rest of the arm often does too, and the
+        cached rolls step over such slivers: 2 found all but 2 of the 72 pairs that 8
+        found on the truth test's first scene, at a third of the cost.
+    scene_seeds:
+        Cached goals nearest in roll used as IK seeds per window roll.
+    max_scene_goals:
+        Scene-valid goals of the scene search kept per (cell, direction), nearest first.
     path_repairs:
         Re-plans from the last valid state allowed when a found path fails the dense
         re-check (0: such a path is discarded).
@@ -98,6 +120,9 @@ class PlannerConfig:
     repair_rolls: int = 96
     repair_seeds: int = 24
     max_repair_goals: int = 128
+    scene_search: int = 2
+    scene_seeds: int = 2
+    max_scene_goals: int = 32
     path_repairs: int = 3
     bound_iterations_factor: int = 10
     bound_seeds: int = 3
@@ -122,6 +147,9 @@ class PlannerConfig:
             ("repair_rolls", 0 <= self.repair_rolls <= 512, "0..512"),
             ("repair_seeds", 1 <= self.repair_seeds <= 64, "1..64"),
             ("max_repair_goals", 1 <= self.max_repair_goals <= 256, "1..256"),
+            ("scene_search", 0 <= self.scene_search <= 64, "0..64"),
+            ("scene_seeds", 1 <= self.scene_seeds <= 16, "1..16"),
+            ("max_scene_goals", 1 <= self.max_scene_goals <= 256, "1..256"),
             ("path_repairs", 0 <= self.path_repairs <= 20, "0..20"),
             ("bound_iterations_factor", 1 <= self.bound_iterations_factor <= 100, "1..100"),
             ("bound_seeds", 1 <= self.bound_seeds <= 10, "1..10"),
@@ -148,6 +176,10 @@ class PlannerConfig:
     def goal_dict(self) -> dict[str, Any]:
         """The fields that fix the capability cache."""
         return {k: getattr(self, k) for k in GOAL_FIELDS}
+
+    def bound_dict(self) -> dict[str, Any]:
+        """The fields that can change the empty-scene bound (all but :data:`SCENE_FIELDS`)."""
+        return {k: v for k, v in self.to_dict().items() if k not in SCENE_FIELDS}
 
     def digest(self) -> str:
         return digest(self.to_dict())

@@ -27,16 +27,31 @@ import numpy as np
 import numpy.typing as npt
 
 from ers.errors import PlanningError, SceneError
-from ers.exact.capability import cell_goals, cell_tag, start_configuration
-from ers.exact.config import LABELLER_VERSION, PlannerConfig, cache_dir, digest
+from ers.exact.capability import (
+    cell_goals,
+    cell_tag,
+    grasp_positions,
+    select_goals,
+    solve_directions,
+    start_configuration,
+)
+from ers.exact.config import BOUND_VERSION, LABELLER_VERSION, PlannerConfig, cache_dir, digest
 from ers.exact.planning import CellPlanner, JointPath, PlanStats, problem_seed
 from ers.fileio import atomic_write_bytes
 from ers.robot import arm
+from ers.robot.hand import HandTable
 from ers.scene import Grid, Scene, Target
 from ers.scene.directions import APPROACH_DIRECTIONS, FULL_MASK, N_DIRECTIONS
 from ers.scene.masks import base_infeasible, zero_cells
 
 IntArray = npt.NDArray[np.int64]
+#: Scene-search goals closer than this in every joint to each other or to a cached goal
+#: are one (rad): finer than the cache's 0.1, since the search aims at slivers of roll.
+SCENE_DISTINCT_RAD = 0.05
+#: Iterations of the scene search's IK: it continues known goals a few degrees of roll
+#: away, which converges in a handful of steps (a far seed would take the whole budget).
+SCENE_IK_ITERATIONS = 25
+FloatArray = npt.NDArray[np.float64]
 Cell = tuple[int, int]  # (row iy, column ix)
 
 
@@ -76,18 +91,30 @@ def plan_cell(
         return found
     planner.stats.cells_planned += 1
     tag = cell_tag(*xy)
+    table = hand_table(scene, config.standoff_m)
     for k in range(N_DIRECTIONS):
         if not (allowed >> k & 1) or not goals.has_any(k):
             continue
-        ok1 = planner.valid_goals(goals.cached(k))
+        ok1 = _scene_goals(planner, table, k, goals.cached(k), goals.cached_bins(k))
         path = planner.plan_path(start, ok1, problem_seed(config, tag, k))
         ok2 = np.zeros((0, 6))
         if path is None and config.repair_rolls > 0 and len(goals.repairs(k)):
             planner.stats.goal_repairs += 1
-            ok2 = planner.valid_goals(goals.repairs(k))
+            ok2 = _scene_goals(planner, table, k, goals.repairs(k), goals.repair_bins_of(k))
             path = planner.plan_path(start, ok2, problem_seed(config, tag, k, "repair"))
             if path is not None:
                 planner.stats.goal_repair_successes += 1
+        if path is None and config.scene_search > 0 and table.n_obs:
+            rolls = table.window_rolls(k, config.scene_search)
+            if len(rolls):
+                planner.stats.scene_searches += 1
+                pool = np.concatenate([goals.cached(k), goals.repairs(k)])
+                pool_bins = np.concatenate([goals.cached_bins(k), goals.repair_bins_of(k)])
+                ok3 = _scene_search(planner, table, scene, xy, start, k, rolls, pool, pool_bins)
+                if len(ok3):
+                    path = planner.plan_path(start, ok3, problem_seed(config, tag, k, "scene"))
+                    if path is not None:
+                        planner.stats.scene_search_successes += 1
         if path is None and strong:
             every = np.concatenate([ok1, ok2]) if len(ok2) else ok1
             for t in range(config.bound_seeds if len(every) else 0):
@@ -103,6 +130,95 @@ def plan_cell(
         if path is not None:
             found[k] = path
     return found
+
+
+_TABLES: dict[tuple[str, float], HandTable] = {}
+#: False turns the hand-table filter off (bench/hand_table.py's baseline, in-process only):
+#: labels are the same either way, only the number of simulator checks changes.
+USE_HAND_TABLE = True
+
+
+def hand_table(scene: Scene, standoff_m: float) -> HandTable:
+    """The scene's hand table (this process keeps the last few)."""
+    key = (scene.digest(), standoff_m)
+    table = _TABLES.get(key)
+    if table is None:
+        if len(_TABLES) >= 4:
+            _TABLES.pop(next(iter(_TABLES)))
+        table = _TABLES[key] = HandTable(scene, standoff_m)
+    return table
+
+
+def _scene_goals(
+    planner: CellPlanner, table: HandTable, k: int, goals: FloatArray, bins: IntArray
+) -> FloatArray:
+    """The goals valid in the scene: those whose hand the table finds blocked are dropped
+    without asking the simulator (they collide for certain), the rest are checked."""
+    if USE_HAND_TABLE and table.n_obs and len(goals):
+        blocked = table.blocked(k, bins)
+        planner.stats.goals_hand_rejected += int(blocked.sum())
+        goals = goals[~blocked]
+    return planner.valid_goals(goals)
+
+
+def _scene_search(
+    planner: CellPlanner,
+    table: HandTable,
+    scene: Scene,
+    xy: tuple[float, float],
+    start: FloatArray,
+    k: int,
+    rolls: FloatArray,
+    pool: FloatArray,
+    pool_bins: IntArray,
+) -> FloatArray:
+    """Goals of direction ``k`` solved in the scene at ``rolls`` (rad, the windows where
+    the hand fits), seeded from the pair's cached goals nearest in roll: the scene-valid
+    ones not already in ``pool``, nearest to the start first."""
+    from ers.robot.hand import ROLL_BINS, goal_roll_bins
+
+    config = planner.config
+    seeds: list[FloatArray] = []
+    precise = pool_bins >= 0
+    if not precise.any():
+        return np.zeros((0, 6))  # no known IK branch to continue from
+    have, have_bins = pool[precise], pool_bins[precise]
+    for r in rolls:
+        gap = np.abs(have_bins - r / (2 * np.pi) * ROLL_BINS)
+        gap = np.minimum(gap, ROLL_BINS - gap)
+        seeds.extend(have[np.argsort(gap, kind="stable")[: config.scene_seeds]])
+    seed_arr = np.asarray(np.unique(np.round(np.asarray(seeds), 12), axis=0), dtype=np.float64)
+    base = np.array([xy[0], xy[1], scene.base_z])
+    pos = grasp_positions(scene.target, config.standoff_m) - base[None, :]
+    only = np.zeros(N_DIRECTIONS, dtype=bool)
+    only[k] = True
+    q, ok, _, roll_idx = solve_directions(
+        pos, rolls, seed_arr, config, only=only, max_iter=SCENE_IK_ITERATIONS
+    )
+    cand, cand_roll = q[ok], roll_idx[ok]
+    if not len(cand):
+        return np.zeros((0, 6))
+    blocked = table.blocked(k, goal_roll_bins(cand, k, pos[k]))
+    planner.stats.goals_hand_rejected += int(blocked.sum())
+    cand, cand_roll = cand[~blocked], cand_roll[~blocked]
+    checked = [0]
+
+    def valid(c: FloatArray) -> bool:
+        checked[0] += 1
+        return planner.check(c)
+
+    kept = select_goals(
+        cand,
+        cand_roll,
+        start,
+        valid,
+        config.max_scene_goals,
+        arm.wrap_to_nearest(pool, start) if len(pool) else pool,
+        distinct_rad=SCENE_DISTINCT_RAD,
+    )
+    planner.stats.goal_checks += checked[0]
+    planner.stats.scene_goals += len(kept)
+    return kept
 
 
 @dataclass
@@ -233,17 +349,17 @@ def collision_margin_m() -> float:
 
 
 def bound_key(target: Target, base_z: float, config: PlannerConfig) -> str:
-    """Key of the empty-scene bound: the goals, the whole planner configuration and the
-    collision world's clearance."""
+    """Key of the empty-scene bound: the goals, the planner configuration but the fields
+    that act only among obstacles, and the collision world's clearance."""
     return digest(
         {
             "kind": "bound",
-            "labeller": LABELLER_VERSION,
+            "labeller": BOUND_VERSION,
             "arm": arm.arm_model_hash(),
             "collision_margin_m": collision_margin_m(),
             "target": target.model_dump(),
             "base_z": base_z,
-            "config": config.to_dict(),
+            "config": config.bound_dict(),
         }
     )[:24]
 

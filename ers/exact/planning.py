@@ -31,6 +31,7 @@ class PlanStats:
     cells: int = 0
     cells_planned: int = 0
     goal_checks: int = 0
+    goals_hand_rejected: int = 0
     direct_successes: int = 0
     rrt_problems: int = 0
     rrt_successes: int = 0
@@ -39,6 +40,9 @@ class PlanStats:
     path_repair_successes: int = 0
     goal_repairs: int = 0
     goal_repair_successes: int = 0
+    scene_searches: int = 0
+    scene_search_successes: int = 0
+    scene_goals: int = 0
     validity_checks: int = 0
 
     def add(self, other: PlanStats) -> None:

@@ -137,3 +137,167 @@ def hand_clear_mask(scene: Scene, *, rolls: int = 8, standoff_m: float = 0.0) ->
         blocked |= hit.reshape(N_DIRECTIONS, rolls, nb * n_obs).any(axis=-1)
     clear = np.asarray((~blocked).any(axis=1), dtype=bool)
     return int(sum(1 << k for k in range(N_DIRECTIONS) if bool(clear[k])))
+
+
+# --------------------------------------------------------------------------- goal filter
+#: Rolls of the hand-clearance table over 2 pi (0.25 degree bins).
+ROLL_BINS = 1440
+#: A goal is "precise" when its FK pose is this close to its nominal grasp pose: then the
+#: table's verdict at its roll bin holds for it (metres, radians).
+PRECISE_POS_M = 0.0005
+PRECISE_AXIS_RAD = math.radians(0.2)
+
+
+@lru_cache(maxsize=1)
+def hand_radius_m() -> float:
+    """Largest distance of a hand box corner from the end-effector origin (m)."""
+    poses, halves = hand_boxes_in_ee()
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+    local = signs[None, :, :] * halves[:, None, :]  # (B, 8, 3)
+    corners = poses[:, None, :3, 3] + np.einsum("bij,bcj->bci", poses[:, :3, :3], local)
+    return float(np.linalg.norm(corners, axis=-1).max())
+
+
+def shrink_m() -> float:
+    """How much the table's boxes are shrunk so that its "blocked" verdict holds for any
+    precise goal in the roll bin: position error, plus the largest rotation error (axis
+    error and half a bin) times the hand's radius, plus half a millimetre."""
+    rot = PRECISE_AXIS_RAD + math.pi / ROLL_BINS
+    return PRECISE_POS_M + rot * hand_radius_m() + 0.0005
+
+
+def goal_roll_bins(
+    goals: FloatArray, direction: int, grasp_base: FloatArray
+) -> npt.NDArray[np.int64]:
+    """Roll bin of each goal configuration (n, 6) of ``direction`` (-1: not precise).
+
+    ``grasp_base`` is the end-effector's nominal grasp position in the base frame (m).
+    """
+    if len(goals) == 0:
+        return np.zeros(0, dtype=np.int64)
+    pose = arm.fk(goals)
+    d = APPROACH_DIRECTIONS[direction]
+    r0 = arm.grasp_rotation(d, 0.0)
+    x = pose[:, :3, 0]
+    roll = np.arctan2(x @ r0[:, 1], x @ r0[:, 0]) % (2 * math.pi)
+    bins = np.rint(roll / (2 * math.pi) * ROLL_BINS).astype(np.int64) % ROLL_BINS
+    perr = np.linalg.norm(pose[:, :3, 3] - grasp_base[None, :], axis=1)
+    axis = np.arccos(np.clip(pose[:, :3, 2] @ d, -1.0, 1.0))
+    precise = (perr <= PRECISE_POS_M) & (axis <= PRECISE_AXIS_RAD)
+    return np.where(precise, bins, -1)
+
+
+class HandTable:
+    """Per scene: whether the open hand at the grasp pose of (direction, roll bin) hits an
+    obstacle, its boxes shrunk by :func:`shrink_m`. Filled lazily, bin by bin.
+
+    A goal whose bin is blocked collides for certain, so the labeller drops it without
+    asking the simulator (``tests/test_hand.py`` checks the verdict against PyBullet).
+    """
+
+    def __init__(self, scene: Scene, standoff_m: float = 0.0):
+        self.n_obs = len(scene.obstacles)
+        self._state = np.zeros((N_DIRECTIONS, ROLL_BINS), dtype=np.int8)  # 0 ?, 1 ok, 2 hit
+        self._windows: dict[int, list[tuple[int, int]]] = {}
+        if not self.n_obs:
+            self._state[:] = 1
+            return
+        self._oc = np.asarray([ob.center for ob in scene.obstacles], dtype=np.float64)
+        self._orot = np.asarray([ob.rotation() for ob in scene.obstacles])
+        self._oh = np.asarray([ob.size for ob in scene.obstacles], dtype=np.float64) / 2
+        self._grasp = np.array([0.0, 0.0, scene.target.height / 2])
+        self._standoff = standoff_m
+
+    def blocked(self, direction: int, bins: npt.NDArray[np.int64]) -> npt.NDArray[np.bool_]:
+        """True for each bin (-1: unknown, never blocked) whose hand pose hits an obstacle."""
+        out = np.zeros(len(bins), dtype=bool)
+        if not self.n_obs or len(bins) == 0:
+            return out
+        known = bins >= 0
+        row = self._state[direction]
+        todo = np.unique(bins[known & (row[np.maximum(bins, 0)] == 0)])
+        if len(todo):
+            row[todo] = np.where(self._hits(direction, todo, shrink_m()), 2, 1)
+        out[known] = row[bins[known]] == 2
+        return out
+
+    def windows(self, direction: int) -> list[tuple[int, int]]:
+        """The windows of roll bins where the open hand (its exact boxes) fits among the
+        obstacles, as (first bin, bin count), circular; [] when it fits at no roll and
+        [(0, ROLL_BINS)] when it fits at every roll."""
+        if not self.n_obs:
+            return [(0, ROLL_BINS)]
+        found = self._windows.get(direction)
+        if found is None:
+            clear = ~self._hits(direction, np.arange(ROLL_BINS), 0.0)
+            found = _circular_runs(clear)
+            self._windows[direction] = found
+        return found
+
+    def window_rolls(self, direction: int, per_window: int) -> FloatArray:
+        """Rolls (rad) over every window where the hand fits: its two edges (2 bins, half a
+        degree, inside) and rolls evenly spread between them, one per 10 bins (2.5 degrees)
+        of the window, at most ``per_window`` in all; empty when the hand fits at every
+        roll or at none. The edges come first: where the hand only just fits is where the
+        rest of the arm often does too (the cached rolls step over such slivers)."""
+        wins = self.windows(direction)
+        if per_window <= 0 or wins == [(0, ROLL_BINS)]:
+            return np.zeros(0)
+        out: list[float] = []
+        for first, count in wins:
+            n = min(per_window, max(1, math.ceil(count / 10)))
+            if n == 1 or count < 8:
+                picks = [first + (count - 1) / 2]
+            else:
+                lo, hi = first + 2, first + count - 3
+                picks = [lo, hi] + [lo + (hi - lo) * (i + 1) / (n - 1) for i in range(n - 2)]
+            out.extend((b % ROLL_BINS) * (2 * math.pi / ROLL_BINS) for b in picks)
+        return np.asarray(out, dtype=np.float64)
+
+    def _hits(
+        self, direction: int, bins: npt.NDArray[np.int64], shrink: float
+    ) -> npt.NDArray[np.bool_]:
+        poses, halves = hand_boxes_in_ee()
+        h = np.maximum(halves - shrink, 0.0)
+        d = APPROACH_DIRECTIONS[direction]
+        rolls = np.asarray(bins * (2 * math.pi / ROLL_BINS), dtype=np.float64)
+        rot = arm.grasp_rotation(d[None, :], rolls)  # (R, 3, 3)
+        ee = self._grasp - self._standoff * d
+        box_r = np.einsum("rij,bjk->rbik", rot, poses[:, :3, :3]).reshape(-1, 3, 3)
+        box_c = (np.einsum("rij,bj->rbi", rot, poses[:, :3, 3]) + ee).reshape(-1, 3)
+        box_h = np.tile(h, (len(bins), 1))
+        n, o = len(box_c), self.n_obs
+        hit = np.zeros((n, o), dtype=bool)
+        reach = np.linalg.norm(box_h, axis=1)[:, None] + np.linalg.norm(self._oh, axis=1)[None]
+        near = np.linalg.norm(box_c[:, None, :] - self._oc[None], axis=-1) < reach
+        bi, oi = np.nonzero(near & (box_h.min(axis=1) > 0)[:, None])
+        if len(bi):
+            hit[bi, oi] = _obb_overlap(
+                box_c[bi], box_r[bi], box_h[bi], self._oc[oi], self._orot[oi], self._oh[oi]
+            )
+        per_bin = hit.reshape(len(bins), len(halves), o).any(axis=(1, 2))
+        return np.asarray(per_bin, dtype=bool)
+
+
+def _circular_runs(clear: npt.NDArray[np.bool_]) -> list[tuple[int, int]]:
+    """Runs of True in a circular array, as (first index, length)."""
+    n = len(clear)
+    if clear.all():
+        return [(0, n)]
+    if not clear.any():
+        return []
+    start = int(np.flatnonzero(~clear)[0])  # rotate so that index 0 of the walk is blocked
+    runs: list[tuple[int, int]] = []
+    first, length = -1, 0
+    for j in range(1, n + 1):
+        i = (start + j) % n
+        if clear[i]:
+            if length == 0:
+                first = i
+            length += 1
+        elif length:
+            runs.append((first, length))
+            length = 0
+    if length:
+        runs.append((first, length))
+    return runs
