@@ -68,7 +68,15 @@ class _Progress:
 def _planner_config(args: argparse.Namespace) -> Any:
     from ers.exact import PlannerConfig
 
-    names = ("max_iterations", "seed", "rolls", "ik_seeds", "max_goals", "repair_rolls")
+    names = (
+        "max_iterations",
+        "seed",
+        "rolls",
+        "ik_seeds",
+        "max_goals",
+        "repair_rolls",
+        "scene_search",
+    )
     kwargs: dict[str, Any] = {
         name: getattr(args, name) for name in names if getattr(args, name, None) is not None
     }
@@ -600,6 +608,12 @@ def _add_label_options(p: argparse.ArgumentParser) -> None:
         type=int,
         default=None,
         help="rolls of the goal-repair search, 0 = off (default 96)",
+    )
+    p.add_argument(
+        "--scene-search",
+        type=int,
+        default=None,
+        help="rolls per window of the hand in the scene goal search, 0 = off (default 2)",
     )
     p.add_argument("--seed", type=_positive_int(0, 2**31 - 1), default=None, help="planner seed")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
