@@ -98,8 +98,11 @@ def stop(proc: subprocess.Popen[bytes], timeout_s: float = 30.0) -> None:
             proc.wait()
 
 
-def wait_paused(conn: Redis, timeout_s: float = 60.0) -> tuple[str, int]:
-    """Block until a chunk job reaches the pause hook; (chunk id, work-horse pid)."""
+def wait_paused(conn: Redis, timeout_s: float = 300.0) -> tuple[str, int]:
+    """Block until a chunk job reaches the pause hook; (chunk id, work-horse pid).
+
+    300 s: on a cold cache and a loaded 2-core machine the first chunk took over 60 s
+    (2026-12-16, labeller 4; not understood yet, see issue 8's note)."""
     item = conn.blpop([TEST_PAUSED_KEY], timeout=timeout_s)
     assert item is not None, "no chunk job reached the pause hook"
     chunk, pid = item[1].decode().rsplit(":", 1)
