@@ -98,14 +98,27 @@ def stop(proc: subprocess.Popen[bytes], timeout_s: float = 30.0) -> None:
             proc.wait()
 
 
-def wait_paused(conn: Redis, timeout_s: float = 300.0) -> tuple[str, int]:
-    """Block until a chunk job reaches the pause hook; (chunk id, work-horse pid).
+def wait_item(conn: Redis, key: str, timeout_s: float) -> bytes | None:
+    """The first item pushed to the list ``key`` within ``timeout_s``, else None.
 
-    300 s: on a cold cache and a loaded 2-core machine the first chunk took over 60 s
-    (2026-12-16, labeller 4; not understood yet, see issue 8's note)."""
-    item = conn.blpop([TEST_PAUSED_KEY], timeout=timeout_s)
+    Polls LPOP rather than blocking in BLPOP: redis-py 8 gives every connection a 5 s
+    socket timeout by default, so a BLPOP waiting longer than that raises TimeoutError
+    (CI run of 2026-12-16) whatever its own timeout says."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        item = conn.lpop(key)
+        if item is not None or time.monotonic() > deadline:
+            return item  # type: ignore[return-value]
+        time.sleep(0.05)
+
+
+def wait_paused(conn: Redis, timeout_s: float = 300.0) -> tuple[str, int]:
+    """Wait until a chunk job reaches the pause hook; (chunk id, work-horse pid).
+
+    300 s is only an upper bound, for a cold goal cache on a loaded 2-core machine."""
+    item = wait_item(conn, TEST_PAUSED_KEY, timeout_s)
     assert item is not None, "no chunk job reached the pause hook"
-    chunk, pid = item[1].decode().rsplit(":", 1)
+    chunk, pid = item.decode().rsplit(":", 1)
     return chunk, int(pid)
 
 

@@ -22,7 +22,13 @@ import pytest
 from redis import Redis
 
 from model_store import ModelStore
-from tests.reliability.conftest import start_supervisor, stop, tree_digest, worker_pids
+from tests.reliability.conftest import (
+    start_supervisor,
+    stop,
+    tree_digest,
+    wait_item,
+    worker_pids,
+)
 from tests.service.conftest import ESTIMATE_SCENE, REPO, admin, served_version
 
 pytestmark = pytest.mark.slow
@@ -148,9 +154,9 @@ def test_a_retrain_killed_after_publishing_is_reported_finished(
         job_id = api.post(
             "/v1/admin/retrain", headers=admin(), json={"activation": "always"}
         ).json()["id"]
-        item = conn.blpop([TEST_RETRAIN_PAUSED_KEY], timeout=180)
+        item = wait_item(conn, TEST_RETRAIN_PAUSED_KEY, 180)
         assert item is not None, "the retrain did not reach its publish"
-        horse = int(item[1])
+        horse = int(item)
         [worker] = worker_pids(conn)
         for pid in (worker, horse):
             os.kill(pid, signal.SIGKILL)
