@@ -132,6 +132,25 @@ def plan_cell(
     return found
 
 
+#: False turns the arm's cover off (bench/cover.py's baseline, in-process only): labels
+#: are the same either way, only the number of simulator calls changes.
+USE_COVER = True
+
+
+def scene_planner(
+    world: Any, config: PlannerConfig, stats: PlanStats, *, direct_first: bool = True
+) -> CellPlanner:
+    """The planner of the labeller in ``world`` (its scene set): the simulator, behind
+    the arm's cover."""
+    return CellPlanner(
+        world.is_valid,
+        config,
+        stats,
+        direct_first=direct_first,
+        cover=world.cover_free if USE_COVER else None,
+    )
+
+
 _TABLES: dict[tuple[str, float], HandTable] = {}
 #: False turns the hand-table filter off (bench/hand_table.py's baseline, in-process only):
 #: labels are the same either way, only the number of simulator checks changes.
@@ -247,7 +266,7 @@ def label_cells(
     world = get_world()
     world.set_scene(scene)
     stats = PlanStats()
-    planner = CellPlanner(world.is_valid, config, stats, direct_first=direct_first)
+    planner = scene_planner(world, config, stats, direct_first=direct_first)
     out = CellLabels(cells=[], cdgt=[], mask=[], stats=stats)
     cell_list = list(cells)
     pts = scene.grid.points()
@@ -290,7 +309,7 @@ def verify_cells(
 
     world = get_world()
     world.set_scene(scene)
-    planner = CellPlanner(world.is_valid, config, PlanStats(), direct_first=True)
+    planner = scene_planner(world, config, PlanStats())
     pts = scene.grid.points()
     xy = np.asarray([pts[i, j] for i, j in cells]).reshape(-1, 2)
     skip = zero_cells(scene, xy)
@@ -336,7 +355,7 @@ def cell_paths(
         return {}
     world = get_world()
     world.set_scene(scene)
-    planner = CellPlanner(world.is_valid, config, PlanStats())
+    planner = scene_planner(world, config, PlanStats())
     return plan_cell(world, planner, scene, iy, ix, FULL_MASK)
 
 

@@ -21,7 +21,13 @@ from ers.exact.capability import planning_bounds
 from ers.exact.config import PlannerConfig
 
 FloatArray = npt.NDArray[np.float64]
+BoolArray = npt.NDArray[np.bool_]
 JointPath = list[FloatArray]
+
+
+#: States of a segment given to the cover at once, in bisection order: one compiled call
+#: for many states, without covering the whole of a segment that fails early.
+COVER_BLOCK = 32
 
 
 @dataclass
@@ -44,6 +50,8 @@ class PlanStats:
     scene_search_successes: int = 0
     scene_goals: int = 0
     validity_checks: int = 0
+    #: states of ``validity_checks`` that the arm's cover certified without the simulator
+    cover_certified: int = 0
 
     def add(self, other: PlanStats) -> None:
         for f in dataclasses.fields(self):
@@ -57,7 +65,7 @@ def segment_points(a: FloatArray, b: FloatArray, step: float) -> FloatArray:
     return a[None, :] + t[:, None] * (b - a)[None, :]
 
 
-@lru_cache(maxsize=256)
+@lru_cache(maxsize=8192)  # one entry per segment length (in steps) met; a miss is costly
 def _bisection_order(n: int) -> tuple[int, ...]:
     """Indices 0..n-1 in van der Corput order: finds a collision early on average."""
     order: list[int] = []
@@ -93,22 +101,45 @@ class CellPlanner:
         stats: PlanStats,
         *,
         direct_first: bool = True,
+        cover: Callable[[FloatArray], BoolArray] | None = None,
     ):
         self.valid = valid
         self.config = config
         self.stats = stats
+        #: the sound pre-check (``CollisionWorld.cover_free``): states it certifies are
+        #: valid for ``valid`` too, so the answers are the same, with fewer simulator calls
+        self.cover = cover
         #: try the straight segment to each goal before planning (False: the naive
         #: labeller of bench/label.py, which plans every problem)
         self.direct_first = direct_first
 
     def check(self, q: FloatArray) -> bool:
         self.stats.validity_checks += 1
+        if self.cover is not None and self.cover(q)[0]:
+            self.stats.cover_certified += 1
+            return True
         return self.valid(q)
 
     def segment_valid(self, a: FloatArray, b: FloatArray, step: float) -> bool:
         """The states from a (excluded) to b at ``step``, in bisection order."""
         pts = segment_points(a, b, step)
-        return all(self.check(pts[i]) for i in _bisection_order(len(pts)))
+        order = _bisection_order(len(pts))
+        if self.cover is None:
+            return all(self.check(pts[i]) for i in order)
+        stats = self.stats
+        idx = np.asarray(order)
+        for lo in range(0, len(idx), COVER_BLOCK):
+            block = idx[lo : lo + COVER_BLOCK]
+            free = self.cover(pts[block])
+            for j in np.flatnonzero(~free):
+                if not self.valid(pts[block[j]]):
+                    # the states up to this one were checked, as without the cover
+                    stats.validity_checks += int(j) + 1
+                    stats.cover_certified += int(free[: j + 1].sum())
+                    return False
+            stats.validity_checks += len(block)
+            stats.cover_certified += int(free.sum())
+        return True
 
     def segment_valid_dense(self, a: FloatArray, b: FloatArray) -> bool:
         """The dense re-check of one segment: every state at ``dense_step_rad``."""

@@ -24,6 +24,7 @@ import numpy.typing as npt
 import pybullet as p
 
 from ers.robot import arm
+from ers.robot.cover import SceneCover
 from ers.scene import Scene
 
 FloatArray = npt.NDArray[np.float64]
@@ -106,6 +107,7 @@ class CollisionWorld:
         self._scene_key: str | None = None
         self._scene: tuple[Scene, bool] | None = None
         self._base_key: tuple[float, float, float] | None = None
+        self._cover: SceneCover | None = None
         # The base link sits on its mounting plane: never count its contacts.
         p.setCollisionFilterPair(self.arm_id, self.plane_id, -1, -1, 0, physicsClientId=self.client)
 
@@ -148,6 +150,13 @@ class CollisionWorld:
         self._scene_key = key
         self._scene = (scene, with_obstacles)
         self._base_key = None
+        self._cover = SceneCover(
+            [
+                (np.asarray(ob.center), np.asarray(ob.rotation()), np.asarray(ob.size))
+                for ob in (scene.obstacles if with_obstacles else [])
+            ],
+            (t.radius, t.height),
+        )
 
     @contextmanager
     def scene_kept(self) -> Iterator[None]:
@@ -173,6 +182,8 @@ class CollisionWorld:
                 self.arm_id, [x + ox, y + oy, z + oz], [0, 0, 0, 1], physicsClientId=self.client
             )
             self._base_key = key
+            if self._cover is not None:
+                self._cover.set_base(x, y, z)
 
     # ------------------------------------------------------------------ queries
     def set_configuration(self, q: FloatArray | list[float]) -> None:
@@ -195,6 +206,13 @@ class CollisionWorld:
         if not contacts:
             return True
         return self._all_allowed(contacts)
+
+    def cover_free(self, qs: FloatArray) -> npt.NDArray[np.bool_]:
+        """(n,) True where configuration ``qs[n]`` is certainly valid without asking the
+        simulator (:mod:`ers.robot.cover`; False: ask ``is_valid``). Needs a scene."""
+        if self._cover is None:
+            raise RuntimeError("cover_free needs set_scene first")
+        return self._cover.free(qs)
 
     def _all_allowed(self, contacts: tuple[tuple[object, ...], ...]) -> bool:
         cleared: set[tuple[object, object, object]] = set()
