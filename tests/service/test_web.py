@@ -216,6 +216,49 @@ def test_example_scene_shows_the_api_best(page: Page, tmp_path: Path) -> None:
     assert saved["obstacles"] == doc["obstacles"] and saved["table"] == doc["table"]
 
 
+def test_a_keep_out_area_drawn_on_the_map_moves_the_recommendation(
+    page: Page, tmp_path: Path
+) -> None:
+    """Draw a keep-out square around the recommended base: the API gets it, the cell is
+    no longer recommended, the area is drawn; a bow-tie shows the API's message."""
+    p = page.page
+    best = page.state("s.estimate.best")
+    bx, by = best["x"], best["y"]
+    pixels = _canvas_digest(page)
+    p.click("#draw-keep-out")
+    assert p.is_disabled("#finish-region")
+    corners = [(bx - 0.15, by - 0.15), (bx + 0.15, by - 0.15), (bx + 0.15, by + 0.15)]
+    for x, y in corners + [(bx - 0.15, by + 0.15)]:
+        p.mouse.click(*page.client_xy(x, y))
+    assert "4 corner" in p.locator("#region-status").inner_text()
+    p.click("#finish-region")
+    page.wait_current()
+    page.shot("keep-out")
+    drawn = page.state("s.scene.keep_out")
+    assert len(drawn) == 1 and len(drawn[0]) == 4
+    moved = page.state("s.estimate.best")
+    assert (moved["x"], moved["y"]) != (bx, by)
+    assert not (abs(moved["x"] - bx) < 0.15 and abs(moved["y"] - by) < 0.15)
+    assert _canvas_digest(page) != pixels
+    # what the API answers for the same body agrees with the page
+    body = page.page.evaluate("() => window.ersPage.estimateBody()")
+    api = httpx.post(page.url + "/v1/estimate", json=body, timeout=30).json()["best"]
+    assert (api["x"], api["y"]) == (moved["x"], moved["y"])
+    # a self-intersecting polygon: the API's message, beside the regions
+    p.click("#draw-allowed")
+    for x, y in [(-0.5, -0.5), (0.5, 0.5), (0.5, -0.5), (-0.5, 0.5)]:
+        p.mouse.click(*page.client_xy(x, y))
+    p.click("#finish-region")
+    page.wait_error()
+    page.shot("bow-tie")
+    msg = p.locator('.field-errors[data-field-group="allowed_region"]').inner_text()
+    assert "allowed_region" in msg and "intersect" in msg
+    p.click("#clear-regions")
+    page.wait_current()
+    assert page.state("s.scene.keep_out") is None
+    assert page.state("s.estimate.best")["x"] == bx
+
+
 def test_bad_input_shows_the_api_message_and_the_page_keeps_working(page: Page) -> None:
     p = page.page
     # an obstacle dragged into the target

@@ -16,6 +16,7 @@ const TOKEN_KEY = "ers.adminToken"; // sessionStorage only: never the URL or loc
 const ROTATE_OFFSET_M = 0.06;
 const HANDLE_PX = 7;
 const MIN_DRAG_SIZE_M = 0.02;
+const MAX_POLYGON_VERTICES = 64; // the API's limit (3 to 64 corners a polygon)
 const POLL_MS = 500;
 
 const DEFAULT_SCENE = {
@@ -46,6 +47,7 @@ const state = {
   lastRoundTripMs: null,
   roundTrips: [],
   verified: null, // { seq, list }
+  drawing: null, // { kind: "keep_out" | "allowed_region", points: [[x, y], ...] } while drawing
   label: null, // { id, status, progress, are }
   adminToken: null,
   banners: {},
@@ -89,6 +91,7 @@ function draw() {
   drawHeatmap();
   drawAxes();
   drawTable();
+  drawRegions();
   drawObstacles();
   drawTarget();
   drawMarkers();
@@ -165,6 +168,63 @@ function drawTable() {
   ctx.lineWidth = 2;
   ctx.stroke();
   ctx.setLineDash([]);
+}
+
+// Keep-out areas: red, hatched; the allowed region: green, dashed; the polygon being
+// drawn: its corners so far.
+function drawRegions() {
+  const polys = Array.isArray(state.scene.keep_out) ? state.scene.keep_out : [];
+  for (const poly of polys) {
+    if (!wellFormedPolygon(poly)) continue;
+    polygon(poly);
+    ctx.fillStyle = "rgba(200,30,30,0.22)";
+    ctx.fill();
+    ctx.save();
+    ctx.clip();
+    ctx.strokeStyle = "rgba(170,20,20,0.55)";
+    ctx.lineWidth = 1;
+    for (let d = -canvas.height; d < canvas.width; d += 10) {
+      ctx.beginPath();
+      ctx.moveTo(d, canvas.height);
+      ctx.lineTo(d + canvas.height, 0);
+      ctx.stroke();
+    }
+    ctx.restore();
+    polygon(poly);
+    ctx.strokeStyle = "#a01010";
+    ctx.lineWidth = 2;
+    ctx.stroke();
+  }
+  const allowed = state.scene.allowed_region;
+  if (wellFormedPolygon(allowed)) {
+    polygon(allowed);
+    ctx.setLineDash([8, 4]);
+    ctx.strokeStyle = "#1a7f37";
+    ctx.lineWidth = 2.5;
+    ctx.stroke();
+    ctx.setLineDash([]);
+  }
+  const d = state.drawing;
+  if (d && d.points.length) {
+    ctx.beginPath();
+    d.points.forEach(([x, y], i) => {
+      const [px, py] = toPx(x, y);
+      if (i === 0) ctx.moveTo(px, py); else ctx.lineTo(px, py);
+    });
+    ctx.strokeStyle = d.kind === "keep_out" ? "#a01010" : "#1a7f37";
+    ctx.lineWidth = 2;
+    ctx.stroke();
+    ctx.fillStyle = ctx.strokeStyle;
+    for (const [x, y] of d.points) {
+      const [px, py] = toPx(x, y);
+      ctx.fillRect(px - 3, py - 3, 6, 6);
+    }
+  }
+}
+
+function wellFormedPolygon(poly) {
+  return Array.isArray(poly) && poly.length >= 3 &&
+    poly.every((v) => Array.isArray(v) && v.length === 2 && v.every((c) => typeof c === "number" && Number.isFinite(c)));
 }
 
 function drawObstacles() {
@@ -489,6 +549,7 @@ function renderAll() {
   renderObstacleList();
   renderSelected();
   renderTable();
+  renderRegions();
   $("grid-n").value = String(state.scene.grid.nx);
   $("pos-x").value = state.position ? String(round3(state.position[0])) : "";
   $("pos-y").value = state.position ? String(round3(state.position[1])) : "";
@@ -601,6 +662,12 @@ function eventWorld(ev) {
 canvas.addEventListener("pointerdown", (ev) => {
   canvas.focus();
   const [[x, y], [px, py]] = eventWorld(ev);
+  if (state.drawing) {
+    if (state.drawing.points.length < MAX_POLYGON_VERTICES) state.drawing.points.push([round3(x), round3(y)]);
+    renderRegions();
+    draw();
+    return;
+  }
   if (ev.shiftKey) {
     state.position = [round3(x), round3(y)];
     renderAll();
@@ -684,6 +751,52 @@ canvas.addEventListener("keydown", (ev) => {
   edit();
 });
 
+// --- keep-out areas and the allowed region ---------------------------------------------
+function renderRegions() {
+  const d = state.drawing;
+  $("finish-region").disabled = !d || d.points.length < 3;
+  $("cancel-region").disabled = !d;
+  $("draw-keep-out").disabled = Boolean(d);
+  $("draw-allowed").disabled = Boolean(d);
+  const n = Array.isArray(state.scene.keep_out) ? state.scene.keep_out.length : 0;
+  const allowed = state.scene.allowed_region ? "an allowed region" : "no allowed region";
+  $("region-status").textContent = d
+    ? `drawing ${d.kind === "keep_out" ? "a keep-out area" : "the allowed region"}: ${d.points.length} corner(s); click the map to add one`
+    : `${n} keep-out area(s), ${allowed}`;
+  canvas.classList.toggle("drawing", Boolean(d));
+}
+
+function startRegion(kind) {
+  state.drawing = { kind, points: [] };
+  renderRegions();
+  draw();
+  canvas.focus();
+}
+
+$("draw-keep-out").addEventListener("click", () => startRegion("keep_out"));
+$("draw-allowed").addEventListener("click", () => startRegion("allowed_region"));
+$("cancel-region").addEventListener("click", () => {
+  state.drawing = null;
+  renderRegions();
+  draw();
+});
+$("finish-region").addEventListener("click", () => {
+  const d = state.drawing;
+  if (!d || d.points.length < 3) return;
+  if (d.kind === "keep_out") state.scene.keep_out = [...(state.scene.keep_out || []), d.points];
+  else state.scene.allowed_region = d.points;
+  state.drawing = null;
+  renderRegions();
+  edit();
+});
+$("clear-regions").addEventListener("click", () => {
+  delete state.scene.keep_out;
+  delete state.scene.allowed_region;
+  state.drawing = null;
+  renderRegions();
+  edit();
+});
+
 // --- load and save ---------------------------------------------------------------------
 function adoptScene(doc) {
   if (doc === null || typeof doc !== "object" || Array.isArray(doc)) throw new Error("a scene is a JSON object");
@@ -700,6 +813,7 @@ function adoptScene(doc) {
   state.scene = scene;
   state.selected = scene.obstacles.length ? 0 : -1;
   state.verified = null;
+  state.drawing = null;
 }
 
 $("load-file").addEventListener("change", async (ev) => {
@@ -999,6 +1113,7 @@ window.ersPage = {
     return { x: r.left + (px / canvas.width) * r.width, y: r.top + (py / canvas.height) * r.height };
   },
   averageRelevantError,
+  estimateBody,
 };
 
 drawLegend($("legend-canvas"), viridis);
