@@ -17,4 +17,4 @@ if [ -z "${ERS_CHROMIUM:-}" ] && ! command -v chromium >/dev/null && ! command -
       || echo "test.sh: could not install Chromium; the browser tests will say how"
   fi
 fi
-.venv/bin/python -m pytest -q -ra "$@"
+.venv/bin/python -m pytest -q -ra --durations=15 "$@"

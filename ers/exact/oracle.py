@@ -90,6 +90,17 @@ class AuditReport:
         return asdict(self)
 
 
+def covered(world: Any) -> Any:
+    """``world.is_valid`` behind the arm's cover (the same answers, fewer simulator calls;
+    see ``ers.robot.cover``). Paths the oracle counts are still re-checked with
+    ``is_valid_independent``, which never uses the cover."""
+
+    def valid(q: FloatArray) -> bool:
+        return bool(world.cover_free(q)[0]) or bool(world.is_valid(q))
+
+    return valid
+
+
 def _path_valid(valid: Any, path: Sequence[FloatArray], step: float) -> bool:
     if not valid(path[0]):
         return False
@@ -223,9 +234,10 @@ def audit(
         start = start_configuration(xy)
         if not world.is_valid(start):
             continue
-        goals = oracle.search_pair_goals(scene, xy, dirs, world.is_valid)
+        valid = covered(world)
+        goals = oracle.search_pair_goals(scene, xy, dirs, valid)
         for k in dirs:
-            how = oracle.reach(world.is_valid, start, goals[k], f"{iy}:{ix}:{k}")
+            how = oracle.reach(valid, start, goals[k], f"{iy}:{ix}:{k}")
             if how is not None:
                 report.found += 1
                 report.found_by[how] = report.found_by.get(how, 0) + 1
@@ -303,8 +315,9 @@ def _audit_bound(
         xy = (float(pts[iy, ix, 0]), float(pts[iy, ix, 1]))
         world.set_base(xy[0], xy[1], scene.base_z)
         start = start_configuration(xy)
-        goals = oracle.search_pair_goals(empty, xy, [k], world.is_valid)
-        if oracle.reach(world.is_valid, start, goals[k], f"bound:{iy}:{ix}:{k}") is not None:
+        valid = covered(world)
+        goals = oracle.search_pair_goals(empty, xy, [k], valid)
+        if oracle.reach(valid, start, goals[k], f"bound:{iy}:{ix}:{k}") is not None:
             found += 1
     world.set_scene(scene)
     return len(chosen), found
