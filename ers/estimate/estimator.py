@@ -51,11 +51,11 @@ DEFAULT_FEATURES = ALL_FEATURES
 #: (1 / 14); it was chosen on a split of the training set, never on the evaluation set.
 DEFAULT_ZERO_BELOW = 0.05
 #: Fewest training cells in a leaf. Chosen on a split of the training set, never on the
-#: evaluation set (bench/tune_trees.py, report/tuning.md): of 1, 3, 5, 10 and 20, 10 had
-#: the lowest held-out mean ARE and Type 3 rate, with 4.5 x fewer nodes than 1 (fully
-#: grown trees, the default until 2026-12-16), so the trees of an estimate take 2.7 x
-#: less time.
-DEFAULT_MIN_SAMPLES_LEAF = 10
+#: evaluation set (bench/tune_trees.py, report/tuning.md): on the labeller-4 training set,
+#: of 1, 3, 5, 10, 20, 30, 50 and 80, 20 had the lowest held-out mean ARE, with 8.6 x fewer
+#: nodes than 1 (fully grown trees, the default until 2026-12-16) and half those of 10 (the
+#: labeller-3 choice, until 2026-12-17).
+DEFAULT_MIN_SAMPLES_LEAF = 20
 #: Version of the artifact layout written by ``ErsEstimator.to_bytes``. 3: the compact
 #: forest's own arrays (loaded with numpy alone); 2: scikit-learn's private tree state,
 #: refused on load, converted by ``ers models migrate`` (:func:`migrate_artifact`).
