@@ -155,3 +155,15 @@ def test_labels_are_the_same_with_and_without_the_cover() -> None:
     assert on.stats.validity_checks == off.stats.validity_checks
     assert on.stats.cover_certified > 0.5 * on.stats.validity_checks
     assert off.stats.cover_certified == 0
+
+
+def test_a_new_scene_keeps_the_cover_where_the_arm_stands() -> None:
+    """set_scene leaves the arm where it is; the cover stays with it (no set_base)."""
+    world = get_world()
+    world.set_scene(Scene())
+    world.set_base(0.55, -0.35, 0.0)
+    world.set_scene(random_scene(6, 880101))
+    assert np.array_equal(world._cover.base, [0.55, -0.35, 0.0])  # type: ignore[union-attr]
+    qs = arm.random_seeds(300, np.random.default_rng(6))
+    free = world.cover_free(qs)
+    assert all(world.is_valid(q) for q in qs[free])

@@ -108,6 +108,9 @@ class CollisionWorld:
         self._scene: tuple[Scene, bool] | None = None
         self._base_key: tuple[float, float, float] | None = None
         self._cover: SceneCover | None = None
+        #: where the arm's mounting frame is now (m): a new scene leaves the arm in place,
+        #: and the cover must stand where the arm stands
+        self._arm_base = (0.0, 0.0, 0.0)
         # The base link sits on its mounting plane: never count its contacts.
         p.setCollisionFilterPair(self.arm_id, self.plane_id, -1, -1, 0, physicsClientId=self.client)
 
@@ -157,6 +160,7 @@ class CollisionWorld:
             ],
             (t.radius, t.height),
         )
+        self._cover.set_base(*self._arm_base)
 
     @contextmanager
     def scene_kept(self) -> Iterator[None]:
@@ -182,6 +186,7 @@ class CollisionWorld:
                 self.arm_id, [x + ox, y + oy, z + oz], [0, 0, 0, 1], physicsClientId=self.client
             )
             self._base_key = key
+            self._arm_base = key
             if self._cover is not None:
                 self._cover.set_base(x, y, z)
 
