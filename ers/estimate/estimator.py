@@ -47,9 +47,12 @@ MAP_FEATURES = ("free_ers", "open_ers", "goal_ers")
 DEFAULT_FEATURES = ALL_FEATURES
 #: Estimates below this are reported as 0 (ERS units). The trees' average is rarely exactly
 #: 0, and a cell estimated "a fraction of one direction" is most often unreachable: this
-#: keeps Type 3 errors (act = 0, est > 0) rare. 0.05 is 0.7 of one direction's step
-#: (1 / 14); it was chosen on a split of the training set, never on the evaluation set.
-DEFAULT_ZERO_BELOW = 0.05
+#: keeps Type 3 errors (act = 0, est > 0) rare. 0.07 is 0.98 of one direction's step
+#: (1 / 14). Chosen on a split of the training set, never on the evaluation set
+#: (report/tuning.md): on the labeller-4 split, 0.07 is the smallest of 0, 0.03, 0.05,
+#: 0.07, 0.1, 0.15 with a held-out Type 3 rate under 1 % (0.91 %; 0.05 gave 1.52 %), for
+#: 0.0004 more ARE.
+DEFAULT_ZERO_BELOW = 0.07
 #: Fewest training cells in a leaf. Chosen on a split of the training set, never on the
 #: evaluation set (bench/tune_trees.py, report/tuning.md): on the labeller-4 training set,
 #: of 1, 3, 5, 10, 20, 30, 50 and 80, 20 had the lowest held-out mean ARE, with 8.6 x fewer
