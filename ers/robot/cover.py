@@ -324,6 +324,13 @@ def _prims_clear(
     return False
 
 
+@numba.njit(cache=True, nogil=True, inline="always")  # type: ignore[misc]
+def _to_world(rot: Any, pos: Any, local: Any, out: Any) -> None:  # pragma: no cover - compiled
+    """out = rot @ local + pos (a point of a body's frame in the world)."""
+    for i in range(3):
+        out[i] = pos[i] + rot[i, 0] * local[0] + rot[i, 1] * local[1] + rot[i, 2] * local[2]
+
+
 @numba.njit(cache=True, nogil=True)  # type: ignore[misc]
 def _cover_free_kernel(
     qs: Any,
@@ -406,28 +413,17 @@ def _cover_free_kernel(
         # world poses of the arm's primitives, spheres and bounding spheres
         for lk in range(n_links):
             b = link_body[lk]
-            for i in range(3):
-                acc = pos[b, i]
-                for k in range(3):
-                    acc += rot[b, i, k] * bound_local[lk, k]
-                lc[lk, i] = acc
+            _to_world(rot[b], pos[b], bound_local[lk], lc[lk])
             for x in range(prim_start[lk], prim_start[lk + 1]):
+                _to_world(rot[b], pos[b], prim_pos[x], pc[x])
                 for i in range(3):
-                    acc = pos[b, i]
-                    for k in range(3):
-                        acc += rot[b, i, k] * prim_pos[x, k]
-                    pc[x, i] = acc
                     for j in range(3):
                         acc = 0.0
                         for k in range(3):
                             acc += rot[b, i, k] * prim_rot[x, k, j]
                         pr[x, i, j] = acc
                 for s in range(sph_start[x], sph_start[x + 1]):
-                    for i in range(3):
-                        acc = pos[b, i]
-                        for k in range(3):
-                            acc += rot[b, i, k] * sph_local[s, k]
-                        sc[s, i] = acc
+                    _to_world(rot[b], pos[b], sph_local[s], sc[s])
         ok = True
         # the environment: the plane (exact lowest point), obstacles, the target
         for lk in range(n_links):
