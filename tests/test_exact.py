@@ -240,7 +240,14 @@ def test_adding_an_obstacle_never_raises_a_cell_beyond_the_reported_rate() -> No
 # --------------------------------------------------------------------------- issue 8
 @pytest.mark.parametrize(
     "field,value",
-    [("rolls", -4), ("ik_seeds", 0), ("max_iterations", 10**9), ("max_goals", 0)],
+    [
+        ("rolls", -4),
+        ("ik_seeds", 0),
+        ("max_iterations", 10**9),
+        ("max_goals", 0),
+        ("rescue_rolls", -1),
+        ("rescue_seeds", 0),
+    ],
 )
 def test_bad_configurations_are_refused_naming_the_field(field: str, value: int) -> None:
     with pytest.raises(PlanningError, match=f"{field}=.*out of range"):
@@ -432,7 +439,45 @@ def test_scene_fields_leave_the_bound_key_alone() -> None:
     """The scene search acts only among obstacles: changing it keeps the empty-scene bound
     (minutes per grid) and the goal cache."""
     target = Scene().target
-    a, b = PlannerConfig(), PlannerConfig(scene_search=0, scene_seeds=5, max_scene_goals=7)
+    a = PlannerConfig()
+    b = PlannerConfig(
+        scene_search=0, scene_seeds=5, max_scene_goals=7, rescue_rolls=0, rescue_seeds=3
+    )
     assert bound_key(target, 0.0, a) == bound_key(target, 0.0, b)
     assert goals_key(target, 0.0, a) == goals_key(target, 0.0, b)
     assert a.digest() != b.digest()
+
+
+def _independently_valid(scene: Scene, iy: int, ix: int, path: list[np.ndarray]) -> bool:
+    world = get_world()
+    world.set_scene(scene)
+    pts = scene.grid.points()
+    world.set_base(float(pts[iy, ix, 0]), float(pts[iy, ix, 1]), scene.base_z)
+    return all(
+        world.is_valid_independent(a + t * (b - a))
+        for a, b in zip(path[:-1], path[1:], strict=True)
+        for t in np.linspace(0, 1, 1 + math.ceil(np.linalg.norm(b - a) / 0.005))
+    )
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "obstacles,seed,cell,direction",
+    [
+        # every cached and repair goal of the top-down direction collides; another IK
+        # branch, found from fresh seeds, reaches it by a straight segment
+        (3, 880102, (2, 11), 16),
+        # valid goals, but 300 RRT-Connect iterations found no path; the bound's budget does
+        (6, 880103, (7, 11), 15),
+    ],
+)
+def test_a_cell_every_tier_left_at_0_is_rescued(
+    obstacles: int, seed: int, cell: tuple[int, int], direction: int
+) -> None:
+    """The truth test's two cells labelled 0 that the oracle reached (labeller 4)."""
+    scene = random_scene(obstacles, seed=seed)
+    iy, ix = cell
+    assert cell_paths(scene, iy, ix, config=PlannerConfig(rescue_rolls=0)) == {}
+    paths = cell_paths(scene, iy, ix, config=PlannerConfig())
+    assert direction in paths
+    assert _independently_valid(scene, iy, ix, paths[direction])

@@ -24,10 +24,12 @@ from ers.settings import core_settings
 #: a stronger empty-scene bound. 3: a larger repair pool (24 seeds, 128 goals), which
 #: the truth test showed recovers about half of the pairs version 2 missed. 4: the scene
 #: goal search (goals solved in the scene at the rolls where the open hand fits between the
-#: obstacles), which finds the narrow roll windows that the cached rolls step over.
-LABELLER_VERSION = "4"
+#: obstacles), which finds the narrow roll windows that the cached rolls step over. 5: the
+#: rescue of cells that every tier left at 0 (fresh IK branches, the bound's budget), which
+#: closes the two cells the truth test still saw flip from 0.
+LABELLER_VERSION = "5"
 #: Version of what the capability cache holds (IK goals) and of the empty-scene bound:
-#: version 4 changed neither, so their caches (minutes per grid) stay valid.
+#: versions 4 and 5 changed neither, so their caches (minutes per grid) stay valid.
 GOALS_VERSION = "3"
 BOUND_VERSION = "3"
 
@@ -45,7 +47,13 @@ GOAL_FIELDS = (
     "seed",
 )
 #: Fields that only change what happens among obstacles: not part of the bound's key.
-SCENE_FIELDS = ("scene_search", "scene_seeds", "max_scene_goals")
+SCENE_FIELDS = (
+    "scene_search",
+    "scene_seeds",
+    "max_scene_goals",
+    "rescue_rolls",
+    "rescue_seeds",
+)
 
 
 @dataclass(frozen=True)
@@ -95,6 +103,18 @@ class PlannerConfig:
         Cached goals nearest in roll used as IK seeds per window roll.
     max_scene_goals:
         Scene-valid goals of the scene search kept per (cell, direction), nearest first.
+    rescue_rolls:
+        Rolls (evenly spaced, offset from the cached and repair rolls; only those where the
+        open hand fits are solved) of the rescue of a cell that every tier above left with
+        no direction (0 turns the rescue off). For each direction it tried, IK is solved
+        afresh in the scene from ``rescue_seeds`` seeds of another random stream when none
+        of its goals is valid here (the cached goals' IK branches all collide; another
+        branch may fit), and the empty-scene bound's budget (``bound_iterations_factor`` x
+        ``max_iterations``, ``bound_seeds`` seeds) plans to its valid goals. A 0 claims the
+        most (no way at all to reach), so it gets the strongest search: the truth test's
+        two remaining cells labelled 0 that the oracle reaches were one of each kind.
+    rescue_seeds:
+        IK seeds of the rescue (HOME, VERTICAL, then random ones).
     path_repairs:
         Re-plans from the last valid state allowed when a found path fails the dense
         re-check (0: such a path is discarded).
@@ -123,6 +143,8 @@ class PlannerConfig:
     scene_search: int = 2
     scene_seeds: int = 2
     max_scene_goals: int = 32
+    rescue_rolls: int = 24
+    rescue_seeds: int = 24
     path_repairs: int = 3
     bound_iterations_factor: int = 10
     bound_seeds: int = 3
@@ -150,6 +172,8 @@ class PlannerConfig:
             ("scene_search", 0 <= self.scene_search <= 64, "0..64"),
             ("scene_seeds", 1 <= self.scene_seeds <= 16, "1..16"),
             ("max_scene_goals", 1 <= self.max_scene_goals <= 256, "1..256"),
+            ("rescue_rolls", 0 <= self.rescue_rolls <= 256, "0..256"),
+            ("rescue_seeds", 1 <= self.rescue_seeds <= 64, "1..64"),
             ("path_repairs", 0 <= self.path_repairs <= 20, "0..20"),
             ("bound_iterations_factor", 1 <= self.bound_iterations_factor <= 100, "1..100"),
             ("bound_seeds", 1 <= self.bound_seeds <= 10, "1..10"),

@@ -28,9 +28,11 @@ import numpy.typing as npt
 
 from ers.errors import PlanningError, SceneError
 from ers.exact.capability import (
+    CellGoals,
     cell_goals,
     cell_tag,
     grasp_positions,
+    seed_set,
     select_goals,
     solve_directions,
     start_configuration,
@@ -51,6 +53,11 @@ SCENE_DISTINCT_RAD = 0.05
 #: Iterations of the scene search's IK: it continues known goals a few degrees of roll
 #: away, which converges in a handful of steps (a far seed would take the whole budget).
 SCENE_IK_ITERATIONS = 25
+#: Offset of the rescue search's IK seed stream from the configuration's seed (another
+#: stream than the cached goals' and the repair goals').
+RESCUE_SEED_OFFSET = 7919
+#: Iterations of the rescue search's IK (from random seeds).
+RESCUE_IK_ITERATIONS = 100
 FloatArray = npt.NDArray[np.float64]
 Cell = tuple[int, int]  # (row iy, column ix)
 
@@ -92,9 +99,11 @@ def plan_cell(
     planner.stats.cells_planned += 1
     tag = cell_tag(*xy)
     table = hand_table(scene, config.standoff_m)
+    missed: dict[int, FloatArray] = {}  # direction -> its scene-valid goals, no path found
     for k in range(N_DIRECTIONS):
         if not (allowed >> k & 1) or not goals.has_any(k):
             continue
+        ok3 = np.zeros((0, 6))
         ok1 = _scene_goals(planner, table, k, goals.cached(k), goals.cached_bins(k))
         path = planner.plan_path(start, ok1, problem_seed(config, tag, k))
         ok2 = np.zeros((0, 6))
@@ -129,7 +138,109 @@ def plan_cell(
                     break
         if path is not None:
             found[k] = path
+        else:
+            missed[k] = np.concatenate([ok1, ok2, ok3])
+    if not found and missed and not strong and config.rescue_rolls > 0 and table.n_obs:
+        found = _rescue_cell(planner, table, scene, xy, start, goals, missed, tag)
     return found
+
+
+def _rescue_cell(
+    planner: CellPlanner,
+    table: HandTable,
+    scene: Scene,
+    xy: tuple[float, float],
+    start: FloatArray,
+    goals: CellGoals,
+    missed: dict[int, FloatArray],
+    tag: str,
+) -> dict[int, JointPath]:
+    """The rescue of a cell that every tier left at 0 (ERS 0 claims the most, so it gets
+    the strongest search): for each direction tried, goals solved afresh in the scene
+    from other IK seeds at ``rescue_rolls`` rolls when none of its goals is valid, then the
+    empty-scene bound's planning budget (``bound_iterations_factor`` x the iterations,
+    ``bound_seeds`` seeds)."""
+    config = planner.config
+    planner.stats.cell_rescues += 1
+    found: dict[int, JointPath] = {}
+    for k, have in missed.items():
+        fresh = not len(have)
+        if fresh:
+            pool = np.concatenate([goals.cached(k), goals.repairs(k)])
+            have = _rescue_goals(planner, table, scene, xy, start, k, pool)
+        for t in range(config.bound_seeds if len(have) else 0):
+            path = planner.plan_path(
+                start,
+                have,
+                problem_seed(config, tag, k, f"rescue{t}"),
+                iterations=config.max_iterations * config.bound_iterations_factor,
+                direct=fresh and t == 0,
+            )
+            if path is not None:
+                planner.stats.cell_rescue_successes += 1
+                found[k] = path
+                break
+    return found
+
+
+def _rescue_goals(
+    planner: CellPlanner,
+    table: HandTable,
+    scene: Scene,
+    xy: tuple[float, float],
+    start: FloatArray,
+    k: int,
+    pool: FloatArray,
+) -> FloatArray:
+    """Scene-valid goals of direction ``k`` from ``rescue_seeds`` IK seeds of their own
+    random stream at ``rescue_rolls`` rolls (offset from the cached and repair rolls): the
+    IK branches that the cached goals, all colliding here, do not continue."""
+    from ers.robot.hand import ROLL_BINS, goal_roll_bins
+
+    config = planner.config
+    step = 2.0 * np.pi / config.rescue_rolls
+    rolls = (np.arange(config.rescue_rolls, dtype=np.float64) + 1.0 / 3.0) * step
+    # only the rolls where the open hand fits: at the others every goal collides for
+    # certain, so their IK would be wasted (none at all when the hand fits nowhere)
+    bins = np.floor(rolls / (2.0 * np.pi) * ROLL_BINS).astype(np.int64) % ROLL_BINS
+    fits = np.zeros(len(rolls), dtype=bool)
+    for first, count in table.windows(k):
+        fits |= (bins - first) % ROLL_BINS < count
+    rolls = rolls[fits]
+    if not len(rolls):
+        return np.zeros((0, 6))
+    base = np.array([xy[0], xy[1], scene.base_z])
+    pos = grasp_positions(scene.target, config.standoff_m) - base[None, :]
+    only = np.zeros(N_DIRECTIONS, dtype=bool)
+    only[k] = True
+    seeds = seed_set(config.rescue_seeds, config.seed + RESCUE_SEED_OFFSET)
+    q, ok, _, roll_idx = solve_directions(
+        pos, rolls, seeds, config, only=only, max_iter=RESCUE_IK_ITERATIONS
+    )
+    cand, cand_roll = q[ok], roll_idx[ok]
+    if not len(cand):
+        return np.zeros((0, 6))
+    blocked = table.blocked(k, goal_roll_bins(cand, k, pos[k]))
+    planner.stats.goals_hand_rejected += int(blocked.sum())
+    cand, cand_roll = cand[~blocked], cand_roll[~blocked]
+    checked = [0]
+
+    def valid(c: FloatArray) -> bool:
+        checked[0] += 1
+        return planner.check(c)
+
+    kept = select_goals(
+        cand,
+        cand_roll,
+        start,
+        valid,
+        config.max_scene_goals,
+        arm.wrap_to_nearest(pool, start) if len(pool) else pool,
+        distinct_rad=SCENE_DISTINCT_RAD,
+    )
+    planner.stats.goal_checks += checked[0]
+    planner.stats.scene_goals += len(kept)
+    return kept
 
 
 #: False turns the arm's cover off (bench/cover.py's baseline, in-process only): labels
