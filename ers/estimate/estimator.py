@@ -111,9 +111,10 @@ class FreeMap:
         at the nearest default-grid cell, over the normaliser (the ``goal_ers`` feature)."""
         if self.spheres is None:
             raise ModelError("the goal_ers feature needs the goal spheres of the capability cache")
-        open_mask = self.spheres.open_mask(scene, self.mask & clear_mask)
         iy, ix = self._nearest(points)
-        m = open_mask[iy, ix]
+        wanted = np.zeros_like(self.mask)
+        wanted[iy, ix] = self.mask[iy, ix] & clear_mask  # only the cells asked about
+        m = self.spheres.open_mask(scene, wanted)[iy, ix]
         bits = (m[:, None] >> np.arange(N_DIRECTIONS)) & 1
         frac = bits.sum(axis=1) / max(self.normaliser, 1)
         return np.where(self._outside(points), 0.0, np.minimum(frac, 1.0))

@@ -39,6 +39,34 @@ def _predict(
             out[t, i] = value[node]
 
 
+#: Feature byte of a leaf in the packed node records.
+_LEAF = 0xFF
+
+
+@numba.njit(cache=True, nogil=True)  # type: ignore[misc]
+def _predict_packed(
+    x: Any, thr: Any, link: Any, value: Any, roots: Any, out: Any
+) -> None:  # pragma: no cover - compiled
+    # Node i is one 8-byte record: its threshold (float32) and, in one uint32, its right
+    # child (low 24 bits) and its feature (high 8 bits; _LEAF at a leaf). Its left child is
+    # node i + 1 (scikit-learn builds trees depth first), so a step down the tree reads
+    # one record, usually on the cache line just read.
+    n_trees = roots.shape[0]
+    n = x.shape[0]
+    for t in range(n_trees):
+        root = roots[t]
+        for i in range(n):
+            node = root
+            f = link[node] >> 24
+            while f != _LEAF:
+                if x[i, f] <= thr[node]:
+                    node += 1
+                else:
+                    node = link[node] & 0xFFFFFF
+                f = link[node] >> 24
+            out[t, i] = value[node]
+
+
 #: The arrays of a forest, their dtypes: what a model artifact stores (format 3).
 ARRAYS = {
     "feature": np.int8,
@@ -78,6 +106,27 @@ class CompactForest:
         self.right = right
         self.value = value
         self.roots = roots
+        self._packed = self._pack()
+
+    def _pack(self) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.uint32]] | None:
+        """The nodes as (n, 2) records of threshold and link, when the layout allows it
+        (every left child directly after its parent, fewer than 2**24 nodes, fewer than
+        255 features); None otherwise, and ``predict_all`` walks the plain arrays."""
+        n = len(self.left)
+        internal = self.left >= 0
+        idx = np.arange(n)
+        if (
+            n >= 1 << 24
+            or np.any(self.left[internal] != idx[internal] + 1)
+            or (len(self.feature) and int(self.feature.max()) >= _LEAF)
+        ):
+            return None
+        rec = np.zeros((n, 2), dtype=np.uint32)
+        rec[:, 0] = self.threshold.view(np.uint32)
+        feat = np.where(internal, self.feature.astype(np.uint32), np.uint32(_LEAF))
+        right = np.where(internal, self.right, 0).astype(np.uint32)
+        rec[:, 1] = right | (feat << np.uint32(24))
+        return rec.view(np.float32), rec
 
     @classmethod
     def from_sklearn(cls, trees: list[Any], cols: list[npt.NDArray[np.int64]]) -> CompactForest:
@@ -178,7 +227,10 @@ class CompactForest:
         """(n_trees, N) outputs for a float32 (N, n_features) matrix."""
         x = np.ascontiguousarray(x, dtype=np.float32)
         out = np.empty((self.n_trees, len(x)), dtype=np.float64)
-        if len(x):
+        if len(x) and self._packed is not None:
+            thr, link = self._packed
+            _predict_packed(x, thr[:, 0], link[:, 1], self.value, self.roots, out)
+        elif len(x):
             _predict(
                 x, self.feature, self.threshold, self.left, self.right, self.value, self.roots, out
             )
