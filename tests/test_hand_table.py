@@ -75,3 +75,24 @@ def test_blocked_goals_collide_in_pybullet() -> None:
 def test_an_empty_scene_blocks_nothing() -> None:
     table = HandTable(Scene())
     assert not table.blocked(3, np.arange(0, 1440, 7)).any()
+
+
+def test_compiled_hand_clear_mask_gives_the_numpy_answers_on_every_dataset_scene() -> None:
+    """The estimator's ``open_ers``/``goal_ers`` features use the compiled test; it must
+    decide as the numpy one did, so that stored models keep their estimates."""
+    import json
+    from pathlib import Path
+
+    from ers.robot import hand
+
+    root = Path(__file__).resolve().parents[1] / "datasets"
+    files = sorted(root.glob("train/scene-*.json")) + sorted(root.glob("eval/scene-*.json"))
+    assert len(files) >= 100
+    scenes = [Scene.model_validate(json.loads(f.read_text())["scene"]) for f in files]
+    scenes += [random_scene(1 + s % 9, 5000 + s) for s in range(200)]
+    masks = set()
+    for scene in scenes:
+        got = hand.hand_clear_mask(scene)
+        assert got == hand._hand_clear_mask_numpy(scene), scene.digest()
+        masks.add(got)
+    assert len(masks) > 10  # the scenes block the hand in many different ways

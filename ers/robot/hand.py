@@ -14,7 +14,9 @@ from __future__ import annotations
 
 import math
 from functools import lru_cache
+from typing import Any
 
+import numba
 import numpy as np
 import numpy.typing as npt
 
@@ -106,9 +108,95 @@ def _hand_boxes_at_grasp(
     return box_c, box_rot, halves, below
 
 
+@numba.njit(cache=True, nogil=True)  # type: ignore[misc]
+def _boxes_overlap(
+    ca: Any, ra: Any, ha: Any, cb: Any, rb: Any, hb: Any
+) -> bool:  # pragma: no cover - compiled
+    """One pair of ``_obb_overlap``, the same arithmetic: True where the boxes overlap."""
+    axes = np.empty((15, 3))
+    for i in range(3):
+        for d in range(3):
+            axes[i, d] = ra[d, i]
+            axes[3 + i, d] = rb[d, i]
+    for i in range(3):
+        for j in range(3):
+            a0, a1, a2 = ra[0, i], ra[1, i], ra[2, i]
+            b0, b1, b2 = rb[0, j], rb[1, j], rb[2, j]
+            n = 6 + 3 * i + j
+            axes[n, 0] = a1 * b2 - a2 * b1
+            axes[n, 1] = a2 * b0 - a0 * b2
+            axes[n, 2] = a0 * b1 - a1 * b0
+    dx, dy, dz = cb[0] - ca[0], cb[1] - ca[1], cb[2] - ca[2]
+    for n in range(15):
+        x, y, z = axes[n, 0], axes[n, 1], axes[n, 2]
+        norm = math.sqrt(x * x + y * y + z * z)
+        if not norm > 1e-9:
+            continue
+        x, y, z = x / norm, y / norm, z / norm
+        dist = abs(x * dx + y * dy + z * dz)
+        pa = 0.0
+        pb = 0.0
+        for j in range(3):
+            pa += abs(x * ra[0, j] + y * ra[1, j] + z * ra[2, j]) * ha[j]
+            pb += abs(x * rb[0, j] + y * rb[1, j] + z * rb[2, j]) * hb[j]
+        if dist > pa + pb - _SAT_EPS:
+            return False
+    return True
+
+
+@numba.njit(cache=True, nogil=True)  # type: ignore[misc]
+def _hand_clear_kernel(
+    box_c: Any, box_rot: Any, halves: Any, below: Any, oc: Any, orot: Any, oh: Any, clear: Any
+) -> None:  # pragma: no cover - compiled
+    n_dir, n_roll, n_box = box_c.shape[0], box_c.shape[1], box_c.shape[2]
+    n_obs = oc.shape[0]
+    h_reach = np.empty(n_box)
+    for b in range(n_box):
+        h_reach[b] = math.sqrt(halves[b, 0] ** 2 + halves[b, 1] ** 2 + halves[b, 2] ** 2)
+    o_reach = np.empty(n_obs)
+    for o in range(n_obs):
+        o_reach[o] = math.sqrt(oh[o, 0] ** 2 + oh[o, 1] ** 2 + oh[o, 2] ** 2)
+    for k in range(n_dir):
+        clear[k] = False
+        for r in range(n_roll):
+            if below[k, r]:
+                continue
+            hit = False
+            for b in range(n_box):
+                c = box_c[k, r, b]
+                for o in range(n_obs):
+                    d = math.sqrt(
+                        (c[0] - oc[o, 0]) ** 2 + (c[1] - oc[o, 1]) ** 2 + (c[2] - oc[o, 2]) ** 2
+                    )
+                    # only pairs whose bounding spheres meet need the full test
+                    if d < h_reach[b] + o_reach[o] and _boxes_overlap(
+                        c, box_rot[k, r, b], halves[b], oc[o], orot[o], oh[o]
+                    ):
+                        hit = True
+                        break
+                if hit:
+                    break
+            if not hit:
+                clear[k] = True
+                break
+
+
 def hand_clear_mask(scene: Scene, *, rolls: int = 8, standoff_m: float = 0.0) -> int:
     """17-bit mask of the directions for which some roll keeps the open hand clear of
-    every obstacle and above the table top (z >= 0)."""
+    every obstacle and above the table top (z >= 0). Compiled; the same answers as
+    ``_hand_clear_mask_numpy`` (tests/test_hand.py checks them on the datasets' scenes)."""
+    box_c, box_rot, halves, below = _hand_boxes_at_grasp(scene.target.height, rolls, standoff_m)
+    obs = scene.obstacles
+    oc = np.asarray([ob.center for ob in obs], dtype=np.float64).reshape(-1, 3)
+    orot = np.asarray([ob.rotation() for ob in obs], dtype=np.float64).reshape(-1, 3, 3)
+    oh = np.asarray([ob.size for ob in obs], dtype=np.float64).reshape(-1, 3) / 2
+    clear = np.zeros(N_DIRECTIONS, dtype=np.bool_)
+    _hand_clear_kernel(box_c, box_rot, halves, below, oc, orot, oh, clear)
+    return int(sum(1 << k for k in range(N_DIRECTIONS) if bool(clear[k])))
+
+
+def _hand_clear_mask_numpy(scene: Scene, *, rolls: int = 8, standoff_m: float = 0.0) -> int:
+    """``hand_clear_mask`` in numpy (the reference its tests compare with)."""
     box_c, box_rot, halves, below = _hand_boxes_at_grasp(scene.target.height, rolls, standoff_m)
     nb = len(halves)
     blocked: npt.NDArray[np.bool_] = np.array(below, dtype=bool)  # (17, R)

@@ -59,10 +59,19 @@ def base_infeasible(scene: Scene, points: FloatArray) -> BoolArray:
         bad |= np.hypot(flat[:, 0], flat[:, 1]) < scene.target.radius + BASE_RADIUS_M
     for ob in scene.obstacles:
         rot = ob.rotation()
-        region = base_blocking_polygon(ob.center, ob.size, rot, z0, z1)
-        if region is None:
-            continue
-        if abs(rot[2, 0]) <= GEOMETRY_EPS and abs(rot[2, 1]) <= GEOMETRY_EPS:
+        region = None
+        if ob.quaternion is None:
+            # yaw only: the box spans exactly centre z +- half its height (what
+            # base_blocking_polygon finds from the corners, without building the polygon)
+            half_z = ob.size[2] / 2.0
+            lo, hi = max(-half_z + ob.center[2], z0), min(half_z + ob.center[2], z1)
+            if hi - lo <= GEOMETRY_EPS:
+                continue
+        else:
+            region = base_blocking_polygon(ob.center, ob.size, rot, z0, z1)
+            if region is None:
+                continue
+        if region is None or (abs(rot[2, 0]) <= GEOMETRY_EPS and abs(rot[2, 1]) <= GEOMETRY_EPS):
             # upright box: distance to its footprint rectangle, in the rectangle's frame
             c, s = rot[0, 0], rot[1, 0]
             dx, dy = flat[:, 0] - ob.center[0], flat[:, 1] - ob.center[1]
