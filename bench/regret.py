@@ -70,7 +70,11 @@ def main() -> int:
 
     from ers.estimate.document import estimate_document
     from ers.estimate.estimator import ErsEstimator
-    from ers.estimate.verification import apply_verification, candidates_needed
+    from ers.estimate.verification import (
+        VERIFY_ROUNDS,
+        apply_verification,
+        candidates_needed,
+    )
     from ers.exact import ExactLabeller
     from ers.learn.datasets import load_dataset
     from model_store import ModelStore
@@ -89,9 +93,12 @@ def main() -> int:
     with ExactLabeller(processes=1) as labeller:
         for n, lab in enumerate(labels):
             ers = np.asarray(lab.ers, dtype=np.float64)
-            doc = estimate_document(est, lab.scene, top_k=candidates_needed(5, k))
+            doc = estimate_document(
+                est, lab.scene, top_k=candidates_needed(5, k), explore=VERIFY_ROUNDS * k
+            )
             plain = doc["best"]
             verified_doc = copy.deepcopy(doc)
+            doc.pop("explore")
             apply_verification(verified_doc, lab.scene, k, _from_label(lab), top_k=5)
             if n < args.replan:
                 cells = [(v["row"], v["col"]) for v in verified_doc["verified"]]

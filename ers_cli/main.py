@@ -351,7 +351,7 @@ def cmd_estimate(args: argparse.Namespace) -> int:
     current = None
     if args.current is not None:
         current = args.current
-    from ers.estimate.verification import apply_verification, candidates_needed
+    from ers.estimate.verification import VERIFY_ROUNDS, apply_verification, candidates_needed
 
     if args.paths and not args.verify:
         raise ErsError("--paths needs --verify K (K candidates to plan exactly)")
@@ -366,6 +366,7 @@ def cmd_estimate(args: argparse.Namespace) -> int:
         current_xy=current,
         model_version=version,
         distance_weight=args.distance_weight,
+        explore=VERIFY_ROUNDS * args.verify,
     )
     if args.verify:
         from ers.exact import ExactLabeller

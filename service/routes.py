@@ -27,7 +27,7 @@ from pydantic import BaseModel, SecretStr
 
 from ers.estimate.advice import obstacle_advice
 from ers.estimate.document import estimate_document
-from ers.estimate.verification import apply_verification, candidates_needed
+from ers.estimate.verification import VERIFY_ROUNDS, apply_verification, candidates_needed
 from ers.heatmap import render_png
 from ers.scene import Scene
 from model_store import Manifest
@@ -350,6 +350,7 @@ def _estimate(state: ServiceState, body: EstimateRequest, png: bool) -> Response
         current_xy=body.current_position,
         model_version=model.manifest.version,
         distance_weight=body.distance_weight,
+        explore=VERIFY_ROUNDS * verify_k,
     )
     doc["elapsed_ms"] = round(1e3 * (time.perf_counter() - t0), 3)  # the grid's time too
     apply_verification(

@@ -14,11 +14,40 @@ from typing import Any
 import numpy as np
 
 from ers.estimate.estimator import ErsEstimator, Estimate
-from ers.estimate.placement import recommend
+from ers.estimate.placement import Candidate, recommend
 from ers.scene import Grid, Scene
 from ers.scene.masks import allowed_cells
 
 DEFAULT_TOP_K = 5
+
+
+def exploration_candidates(
+    est: Estimate, allowed: Any, taken: Sequence[Candidate], n: int
+) -> list[dict[str, Any]]:
+    """Up to ``n`` cells that are not among ``taken``, by the trees' mean before
+    ``zero_below`` (highest first, then row and column): where verification looks when
+    fewer cells than it may plan are estimated reachable. A cell the estimate sets to 0
+    (under the threshold) may still reach the target in a few directions, and planning
+    it is what verification is for. Masked cells (raw 0) and cells outside ``allowed``
+    never qualify."""
+    raw = est.raw if est.raw is not None else est.ers
+    ok = raw > 0.0
+    if allowed is not None:
+        ok &= np.asarray(allowed, dtype=bool)
+    for c in taken:
+        ok[c.row, c.col] = False
+    rows, cols = np.nonzero(ok)
+    order = np.lexsort((cols, rows, -raw[rows, cols]))[:n]
+    return [
+        {
+            "x": float(est.x[cols[i]]),
+            "y": float(est.y[rows[i]]),
+            "ers": float(est.ers[rows[i], cols[i]]),
+            "row": int(rows[i]),
+            "col": int(cols[i]),
+        }
+        for i in order
+    ]
 
 
 def estimate_document(
@@ -31,10 +60,13 @@ def estimate_document(
     model_version: str | None = None,
     distance_weight: float = 0.0,
     precomputed: Estimate | None = None,
+    explore: int = 0,
 ) -> dict[str, Any]:
     """The estimate document of ``scene``; ``precomputed`` is the grid's estimate when the
     caller already has it (the service keeps them by scene: only the ranking depends on
-    ``current_position`` and ``distance_weight``)."""
+    ``current_position`` and ``distance_weight``). ``explore`` > 0 adds ``explore``: up
+    to that many more cells for verification (``exploration_candidates``), which
+    ``apply_verification`` takes out of the document again."""
     t0 = time.perf_counter()
     est = precomputed if precomputed is not None else estimator.estimate(scene, grid)
     allowed = allowed_cells(scene, (grid or scene.grid).points())
@@ -55,8 +87,12 @@ def estimate_document(
             "no cell with a positive estimate is left outside the keep-out regions and "
             "inside the allowed region: nothing is recommended"
         )
+    extra = {}
+    if explore > 0:
+        extra["explore"] = exploration_candidates(est, allowed, cands, explore)
     elapsed = 1e3 * (time.perf_counter() - t0)
     return {
+        **extra,
         "x": est.x,
         "y": est.y,
         "ers": np.round(est.ers, 6).tolist(),

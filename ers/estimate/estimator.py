@@ -181,6 +181,9 @@ class Estimate:
     y: list[float]
     ers: FloatArray  # (ny, nx)
     std: FloatArray  # (ny, nx)
+    #: the trees' mean before ``zero_below`` (masked cells 0): what verification ranks
+    #: when no cell is estimated reachable
+    raw: FloatArray | None = None
     timings_ms: dict[str, float] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
 
@@ -297,11 +300,16 @@ class ErsEstimator:
     # ------------------------------------------------------------------ predict
     def predict_points(self, scene: Scene, points: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Raw (unmasked, clipped) mean and spread across trees at (N, 2) points."""
+        mean, std = self._predict_raw(scene, points)
+        mean[mean < self.zero_below] = 0.0
+        return mean, std
+
+    def _predict_raw(self, scene: Scene, points: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Clipped mean (before ``zero_below``) and spread across trees at (N, 2) points."""
         self._check_fitted()
         x = np.ascontiguousarray(self._features(scene, points, self.free_map_), dtype=np.float32)
         per_tree = self._forest.predict_all(x)
         mean = np.clip(per_tree.mean(axis=0), 0.0, 1.0)
-        mean[mean < self.zero_below] = 0.0
         std = per_tree.std(axis=0)
         return mean, std
 
@@ -319,11 +327,12 @@ class ErsEstimator:
         active = ~zero_cells(scene, flat)
         if self.free_map_ is not None:
             active &= self.free_map_.at(flat) > 0.0
-        mean = np.zeros(len(flat))
+        raw = np.zeros(len(flat))
         std = np.zeros(len(flat))
         t2 = time.perf_counter()
         if active.any():
-            mean[active], std[active] = self.predict_points(scene, flat[active])
+            raw[active], std[active] = self._predict_raw(scene, flat[active])
+        mean = np.where(raw < self.zero_below, 0.0, raw)
         t3 = time.perf_counter()
         warnings = []
         if (
@@ -342,6 +351,7 @@ class ErsEstimator:
             y=[float(v) for v in grid.ys()],
             ers=mean.reshape(grid.ny, grid.nx),
             std=std.reshape(grid.ny, grid.nx),
+            raw=raw.reshape(grid.ny, grid.nx),
             timings_ms={
                 "grid": 1e3 * (t1 - t0),
                 "masks": 1e3 * (t2 - t1),

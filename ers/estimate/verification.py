@@ -7,6 +7,9 @@ becomes the verified candidate with the highest exact ERS (ties: the higher esti
 then the one nearer the current position; with a distance weight w the exact ERS
 counts as ``ers_exact - w * distance``). When all K are exactly 0, the next K are
 tried, up to 3 K in all; if every one is 0, ``best`` is null and a warning says so.
+When fewer than 3 K cells are estimated reachable, the document's ``explore`` cells
+(the highest of the trees' mean under the estimate's ``zero_below`` threshold) follow
+the candidates: a scene whose every estimate is 0 can still have a reachable cell.
 
 This module holds the choice only. The planning comes in as ``verify``, a callable
 ``(scene, cells, with_paths) -> (entries, normaliser)`` such as
@@ -49,6 +52,7 @@ def apply_verification(
     replaces ``best`` and trims ``candidates`` to ``top_k``."""
     cands = list(doc["candidates"])
     doc["candidates"] = cands[:top_k]
+    cands += doc.pop("explore", [])
     if verify_top_k <= 0:
         return
     verified: list[dict[str, Any]] = []
