@@ -24,6 +24,7 @@ from fastapi import (
 from fastapi.exceptions import RequestValidationError
 from fastapi.security import APIKeyHeader
 from pydantic import BaseModel, SecretStr
+from starlette.concurrency import run_in_threadpool
 
 from ers.estimate.advice import obstacle_advice
 from ers.estimate.document import estimate_document
@@ -69,7 +70,7 @@ JSON = "application/json"
 
 
 # --- dependencies -----------------------------------------------------------------------
-def get_state(request: Request) -> ServiceState:
+async def get_state(request: Request) -> ServiceState:
     state: ServiceState = request.app.state.ers
     return state
 
@@ -77,7 +78,7 @@ def get_state(request: Request) -> ServiceState:
 StateDep = Annotated[ServiceState, Depends(get_state)]
 
 
-def get_jobs(state: StateDep) -> JobQueue:
+async def get_jobs(state: StateDep) -> JobQueue:
     if state.jobs is None:
         raise Unavailable("no job queue: ERS_REDIS_URL is not set (or use `ers serve`)")
     return state.jobs
@@ -86,7 +87,7 @@ def get_jobs(state: StateDep) -> JobQueue:
 JobsDep = Annotated[JobQueue, Depends(get_jobs)]
 
 
-def require_json(request: Request) -> None:
+async def require_json(request: Request) -> None:
     """415 unless the body is declared as JSON (``application/json`` or ``*/*+json``)."""
     ctype = request.headers.get("content-type", "")
     media = ctype.split(";", 1)[0].strip().lower()
@@ -121,7 +122,7 @@ def _check_token(expected: SecretStr, given: str | None, header: str, missing: s
         raise Forbidden(f"the {header} header is not the configured token")
 
 
-def require_admin(
+async def require_admin(
     state: StateDep,
     x_admin_token: Annotated[str | None, Security(ADMIN_KEY)] = None,
 ) -> None:
@@ -137,7 +138,7 @@ def require_admin(
     )
 
 
-def require_label_token(
+async def require_label_token(
     state: StateDep,
     x_label_token: Annotated[str | None, Security(LABEL_KEY)] = None,
 ) -> None:
@@ -284,7 +285,7 @@ ESTIMATE_RESPONSE_EXAMPLE = json.loads((_EXAMPLES / "estimate-response.json").re
     },
     summary="Estimated ERS grid, uncertainty and recommended base pose",
 )
-def estimate(
+async def estimate(
     state: StateDep,
     body: Annotated[
         EstimateRequest,
@@ -300,7 +301,7 @@ def estimate(
     accept: Annotated[str | None, Header()] = None,
 ) -> Response:
     png = wants_png(accept)  # 406 before any work when neither format is acceptable
-    return _estimate(state, body, png)
+    return await _estimate_where_it_fits(state, body, png)
 
 
 @router.post(
@@ -321,8 +322,28 @@ def estimate(
     },
     summary="The estimate as a PNG heatmap (for clients generated from this document)",
 )
-def estimate_png(state: StateDep, body: Annotated[EstimateRequest, Body()]) -> Response:
-    return _estimate(state, body, png=True)
+async def estimate_png(state: StateDep, body: Annotated[EstimateRequest, Body()]) -> Response:
+    return await _estimate_where_it_fits(state, body, png=True)
+
+
+#: Cells up to which a plain estimate is computed in the event loop's own thread (a 50 x
+#: 50 grid takes about 10 ms); larger grids, verification and advice go to the thread pool.
+INLINE_MAX_CELLS = 2500
+
+
+async def _estimate_where_it_fits(
+    state: ServiceState, body: EstimateRequest, png: bool
+) -> Response:
+    """A plain estimate of a usual grid takes a few milliseconds of CPU: computed right
+    here it saves the thread pool's two thread switches, a fifth of a request's CPU
+    (py-spy). Whatever may take longer (verification plans for about a second, advice
+    is one estimate per obstacle, large grids) runs in the pool, so that it never holds
+    up the other requests of this process."""
+    cells = body.grid.nx * body.grid.ny
+    verifying = body.verify is not None and body.verify.top_k > 0
+    if cells <= INLINE_MAX_CELLS and not verifying and not body.advice:
+        return _estimate(state, body, png)
+    return await run_in_threadpool(_estimate, state, body, png)
 
 
 def _estimate(state: ServiceState, body: EstimateRequest, png: bool) -> Response:
