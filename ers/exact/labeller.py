@@ -195,7 +195,7 @@ def _rescue_goals(
     """Scene-valid goals of direction ``k`` from ``rescue_seeds`` IK seeds of their own
     random stream at ``rescue_rolls`` rolls (offset from the cached and repair rolls): the
     IK branches that the cached goals, all colliding here, do not continue."""
-    from ers.robot.hand import ROLL_BINS, goal_roll_bins
+    from ers.robot.hand import ROLL_BINS
 
     config = planner.config
     step = 2.0 * np.pi / config.rescue_rolls
@@ -209,38 +209,10 @@ def _rescue_goals(
     rolls = rolls[fits]
     if not len(rolls):
         return np.zeros((0, 6))
-    base = np.array([xy[0], xy[1], scene.base_z])
-    pos = grasp_positions(scene.target, config.standoff_m) - base[None, :]
-    only = np.zeros(N_DIRECTIONS, dtype=bool)
-    only[k] = True
     seeds = seed_set(config.rescue_seeds, config.seed + RESCUE_SEED_OFFSET)
-    q, ok, _, roll_idx = solve_directions(
-        pos, rolls, seeds, config, only=only, max_iter=RESCUE_IK_ITERATIONS
+    return _scene_ik_goals(
+        planner, table, scene, xy, start, k, rolls, seeds, pool, RESCUE_IK_ITERATIONS
     )
-    cand, cand_roll = q[ok], roll_idx[ok]
-    if not len(cand):
-        return np.zeros((0, 6))
-    blocked = table.blocked(k, goal_roll_bins(cand, k, pos[k]))
-    planner.stats.goals_hand_rejected += int(blocked.sum())
-    cand, cand_roll = cand[~blocked], cand_roll[~blocked]
-    checked = [0]
-
-    def valid(c: FloatArray) -> bool:
-        checked[0] += 1
-        return planner.check(c)
-
-    kept = select_goals(
-        cand,
-        cand_roll,
-        start,
-        valid,
-        config.max_scene_goals,
-        arm.wrap_to_nearest(pool, start) if len(pool) else pool,
-        distinct_rad=SCENE_DISTINCT_RAD,
-    )
-    planner.stats.goal_checks += checked[0]
-    planner.stats.scene_goals += len(kept)
-    return kept
 
 
 #: False turns the arm's cover off (bench/cover.py's baseline, in-process only): labels
@@ -305,7 +277,7 @@ def _scene_search(
     """Goals of direction ``k`` solved in the scene at ``rolls`` (rad, the windows where
     the hand fits), seeded from the pair's cached goals nearest in roll: the scene-valid
     ones not already in ``pool``, nearest to the start first."""
-    from ers.robot.hand import ROLL_BINS, goal_roll_bins
+    from ers.robot.hand import ROLL_BINS
 
     config = planner.config
     seeds: list[FloatArray] = []
@@ -318,13 +290,34 @@ def _scene_search(
         gap = np.minimum(gap, ROLL_BINS - gap)
         seeds.extend(have[np.argsort(gap, kind="stable")[: config.scene_seeds]])
     seed_arr = np.asarray(np.unique(np.round(np.asarray(seeds), 12), axis=0), dtype=np.float64)
+    return _scene_ik_goals(
+        planner, table, scene, xy, start, k, rolls, seed_arr, pool, SCENE_IK_ITERATIONS
+    )
+
+
+def _scene_ik_goals(
+    planner: CellPlanner,
+    table: HandTable,
+    scene: Scene,
+    xy: tuple[float, float],
+    start: FloatArray,
+    k: int,
+    rolls: FloatArray,
+    seeds: FloatArray,
+    pool: FloatArray,
+    max_iter: int,
+) -> FloatArray:
+    """Goals of direction ``k`` solved in the scene at ``rolls`` (rad) from ``seeds``:
+    those whose hand fits (the table) and that are valid here, distinct from each other
+    and from ``pool`` (at most ``max_scene_goals``, nearest to the start first)."""
+    from ers.robot.hand import goal_roll_bins
+
+    config = planner.config
     base = np.array([xy[0], xy[1], scene.base_z])
     pos = grasp_positions(scene.target, config.standoff_m) - base[None, :]
     only = np.zeros(N_DIRECTIONS, dtype=bool)
     only[k] = True
-    q, ok, _, roll_idx = solve_directions(
-        pos, rolls, seed_arr, config, only=only, max_iter=SCENE_IK_ITERATIONS
-    )
+    q, ok, _, roll_idx = solve_directions(pos, rolls, seeds, config, only=only, max_iter=max_iter)
     cand, cand_roll = q[ok], roll_idx[ok]
     if not len(cand):
         return np.zeros((0, 6))
