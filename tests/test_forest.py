@@ -31,3 +31,26 @@ def test_per_tree_outputs_match_scikit_learn_exactly() -> None:
     )
     np.testing.assert_array_equal(got, want)
     assert forest.predict_all(probe[:0]).shape == (25, 0)
+
+
+def test_a_forest_whose_left_children_do_not_follow_their_parents_is_walked_plainly() -> None:
+    """Stored arrays may link children anywhere after their parent: such a forest is not
+    packed (the packed walk assumes left = parent + 1) and gives the same answers."""
+    one = {  # root 0 splits on feature 1 at 0.5: left leaf at node 2 (-1.0), right 1 (+1.0)
+        "feature": np.array([1, 0, 0], dtype=np.int8),
+        "threshold": np.array([0.5, 0.0, 0.0], dtype=np.float32),
+        "left": np.array([2, -1, -1], dtype=np.int32),
+        "right": np.array([1, -1, -1], dtype=np.int32),
+        "value": np.array([0.0, 1.0, -1.0]),
+        "roots": np.array([0], dtype=np.int32),
+    }
+    forest = CompactForest.from_arrays(one, n_features=2)
+    assert forest._packed is None
+    x = np.array([[9.0, 0.2], [9.0, 0.5], [9.0, 0.7]], dtype=np.float32)
+    assert forest.predict_all(x).tolist() == [[-1.0, -1.0, 1.0]]
+    ordered = dict(one, left=np.array([1, -1, -1], dtype=np.int32))
+    ordered["right"] = np.array([2, -1, -1], dtype=np.int32)
+    ordered["value"] = np.array([0.0, -1.0, 1.0])
+    packed = CompactForest.from_arrays(ordered, n_features=2)
+    assert packed._packed is not None
+    assert packed.predict_all(x).tolist() == [[-1.0, -1.0, 1.0]]
