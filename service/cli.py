@@ -200,7 +200,7 @@ def _uvicorn_config(
 ) -> object:
     import uvicorn
 
-    from service.guard import GuardedH11Protocol
+    from service.guard import http_protocol
 
     return uvicorn.Config(
         app,  # type: ignore[arg-type]
@@ -213,7 +213,7 @@ def _uvicorn_config(
         workers=api_processes,
         factory=api_processes > 1,
         # header and body timeouts (uvicorn has none), and a cap on open connections
-        http=GuardedH11Protocol,
+        http=http_protocol(),
         limit_concurrency=settings.max_connections,
     )
 

@@ -1,6 +1,8 @@
 """Guards against hostile or broken clients, in front of the app.
 
-* :class:`GuardedH11Protocol`: uvicorn's h11 protocol with a **header timeout** and a
+* :class:`GuardedH11Protocol` (and :class:`GuardedHttpToolsProtocol`, the same guards on
+  uvicorn's C parser, which ``ers serve`` runs when ``httptools`` is installed):
+  uvicorn's h11 protocol with a **header timeout** and a
   **body timeout**. Uvicorn has neither: a connection that sends half its headers (or a
   ``Content-Length`` of 100 and 10 bytes) was held open forever. Here a request whose
   headers are not complete ``ERS_HEADER_TIMEOUT_S`` (10 s) after its first byte (or after
@@ -22,6 +24,7 @@ from typing import Any
 import h11
 from starlette.types import ASGIApp, Receive, Scope, Send
 from uvicorn.protocols.http.h11_impl import H11Protocol
+from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol
 
 from service.errors import send_problem
 
@@ -114,6 +117,83 @@ class GuardedH11Protocol(H11Protocol):
                 _timeouts()[1],
             )
             self.transport.close()
+
+
+class GuardedHttpToolsProtocol(HttpToolsProtocol):
+    """uvicorn's httptools protocol (a C parser, used when ``httptools`` is installed)
+    with the same header and body timeouts as :class:`GuardedH11Protocol`, driven by the
+    parser's callbacks: headers are awaited from the connection's opening or a request's
+    first byte until they are complete, a body from then until the request is complete."""
+
+    def connection_made(self, transport: asyncio.Transport) -> None:  # type: ignore[override]
+        self._header_timer: asyncio.TimerHandle | None = None
+        self._body_timer: asyncio.TimerHandle | None = None
+        self._awaiting = "headers"  # "headers", "body" or "" (a request is complete)
+        super().connection_made(transport)
+        self._arm_header_timer()
+
+    def on_message_begin(self) -> None:
+        super().on_message_begin()
+        self._awaiting = "headers"
+        self._arm_header_timer()
+
+    def on_headers_complete(self) -> None:
+        self._cancel("_header_timer")
+        self._awaiting = "body"
+        super().on_headers_complete()
+        if self._awaiting == "body" and self._body_timer is None:
+            self._body_timer = self.loop.call_later(_timeouts()[1], self._on_body_timeout)
+
+    def on_message_complete(self) -> None:
+        self._awaiting = ""
+        self._cancel("_body_timer")
+        super().on_message_complete()
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        self._cancel("_header_timer")
+        self._cancel("_body_timer")
+        super().connection_lost(exc)
+
+    # ------------------------------------------------------------------
+    def _cancel(self, name: str) -> None:
+        timer = getattr(self, name, None)
+        if timer is not None:
+            timer.cancel()
+            setattr(self, name, None)
+
+    def _arm_header_timer(self) -> None:
+        if self._header_timer is None:
+            self._header_timer = self.loop.call_later(_timeouts()[0], self._on_header_timeout)
+
+    def _on_header_timeout(self) -> None:
+        self._header_timer = None
+        if self._awaiting == "headers" and not self.transport.is_closing():
+            logger.warning(
+                "closing a connection from %s: no complete request headers within %.0f s",
+                _peer(self.client),
+                _timeouts()[0],
+            )
+            self.transport.close()
+
+    def _on_body_timeout(self) -> None:
+        self._body_timer = None
+        if self._awaiting == "body" and not self.transport.is_closing():
+            logger.warning(
+                "closing a connection from %s: request body not complete within %.0f s",
+                _peer(self.client),
+                _timeouts()[1],
+            )
+            self.transport.close()
+
+
+def http_protocol() -> type[asyncio.Protocol]:
+    """The guarded protocol uvicorn should run: httptools when it is installed (it parses
+    in C), else h11."""
+    try:
+        import httptools  # noqa: F401
+    except ImportError:
+        return GuardedH11Protocol
+    return GuardedHttpToolsProtocol
 
 
 def _peer(client: Any) -> str:
