@@ -337,11 +337,13 @@ async def _estimate_where_it_fits(
     """A plain estimate of a usual grid takes a few milliseconds of CPU: computed right
     here it saves the thread pool's two thread switches, a fifth of a request's CPU
     (py-spy). Whatever may take longer (verification plans for about a second, advice
-    is one estimate per obstacle, large grids) runs in the pool, so that it never holds
-    up the other requests of this process."""
+    is one estimate per obstacle, large grids, the first model's load) runs in the pool,
+    so that it never holds up the other requests of this process."""
     cells = body.grid.nx * body.grid.ny
     verifying = body.verify is not None and body.verify.top_k > 0
-    if cells <= INLINE_MAX_CELLS and not verifying and not body.advice:
+    # with no model loaded yet, the first request loads one (a second or so): not here
+    loaded = state.models.loaded is not None
+    if loaded and cells <= INLINE_MAX_CELLS and not verifying and not body.advice:
         return _estimate(state, body, png)
     return await run_in_threadpool(_estimate, state, body, png)
 
