@@ -1,9 +1,10 @@
 """Benchmark of verified placement (run by hand; prints figures, asserts nothing).
 
     .venv/bin/python bench/verify.py [--scenes 20] [--duration-s 30] [--api-processes 2]
+        [--data-dir DIR]
 
-Starts ``ers serve`` (no labelling workers, its own Redis, a temporary data dir; the
-first model is trained from the committed datasets, about 20 s), then:
+Starts ``ers serve`` (no labelling workers, its own Redis, a temporary data dir or
+``--data-dir``; an empty store first trains a model from the committed datasets), then:
 
 1. ``verify.top_k = 5`` on the default 20 x 20 grid, one request at a time, for
    ``--scenes`` random scenes (1-9 obstacles; all distinct, so nothing is cached):
@@ -92,6 +93,9 @@ def main() -> int:
     ap.add_argument("--scenes", type=int, default=20)
     ap.add_argument("--duration-s", type=float, default=30.0)
     ap.add_argument("--api-processes", type=int, default=2)
+    ap.add_argument(
+        "--data-dir", type=Path, default=None, help="ERS_DATA_DIR (default: a temp dir)"
+    )
     args = ap.parse_args()
     from service.embedded_redis import free_port
 
@@ -100,7 +104,7 @@ def main() -> int:
     url = f"http://127.0.0.1:{port}"
     env = dict(os.environ)
     env.pop("ERS_REDIS_URL", None)
-    env["ERS_DATA_DIR"] = str(tmp / "data")
+    env["ERS_DATA_DIR"] = str(args.data_dir or tmp / "data")
     env.setdefault("ERS_CACHE_DIR", str(REPO / ".cache" / "ers"))
     log = open(tmp / "serve.log", "wb")  # noqa: SIM115 - closed below
     cmd = [sys.executable, "-m", "service.cli", "--port", str(port), "--processes", "0"]
