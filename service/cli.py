@@ -213,7 +213,7 @@ def _uvicorn_config(
         workers=api_processes,
         factory=api_processes > 1,
         # header and body timeouts (uvicorn has none), and a cap on open connections
-        http=http_protocol(),
+        http=http_protocol(settings.http_parser),
         limit_concurrency=settings.max_connections,
     )
 

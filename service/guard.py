@@ -186,12 +186,18 @@ class GuardedHttpToolsProtocol(HttpToolsProtocol):
             self.transport.close()
 
 
-def http_protocol() -> type[asyncio.Protocol]:
-    """The guarded protocol uvicorn should run: httptools when it is installed (it parses
-    in C), else h11."""
+def http_protocol(parser: str = "auto") -> type[asyncio.Protocol]:
+    """The guarded protocol uvicorn should run (``ERS_HTTP_PARSER``): ``auto`` is
+    httptools when it is installed (it parses in C), else h11."""
+    if parser == "h11":
+        return GuardedH11Protocol
     try:
         import httptools  # noqa: F401
     except ImportError:
+        if parser == "httptools":
+            raise RuntimeError(
+                "ERS_HTTP_PARSER=httptools, but httptools is not installed"
+            ) from None
         return GuardedH11Protocol
     return GuardedHttpToolsProtocol
 

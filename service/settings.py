@@ -7,7 +7,7 @@ hand the object to :func:`service.app.create_app`.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 from pydantic import Field, SecretStr, ValidationInfo, field_validator
 from pydantic_settings import SettingsConfigDict
@@ -65,6 +65,9 @@ class Settings(CoreSettings):
         A request whose headers are not complete this long after its first byte (or
         after the connection opened), or whose body is not complete this long after its
         headers, is closed (s). See :mod:`service.guard`.
+    http_parser:
+        ``auto`` (httptools, uvicorn's parser in C, when it is installed; else h11),
+        ``httptools`` or ``h11``: the same guards either way (:mod:`service.guard`).
     max_requests_per_client:
         Requests in flight per client IP in each API process; more get 429.
     max_connections:
@@ -94,6 +97,7 @@ class Settings(CoreSettings):
     max_body_bytes: Annotated[int, Field(ge=1024, le=64 * MIB)] = DEFAULT_MAX_BODY_BYTES
     header_timeout_s: Annotated[float, Field(ge=0.1, le=600)] = 10.0
     body_timeout_s: Annotated[float, Field(ge=0.1, le=3600)] = 30.0
+    http_parser: Literal["auto", "httptools", "h11"] = "auto"
     max_requests_per_client: Annotated[int, Field(ge=1, le=100_000)] = 64
     max_connections: Annotated[int, Field(ge=1, le=1_000_000)] = 1000
     redis_server_bin: Path | None = None

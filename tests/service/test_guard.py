@@ -22,15 +22,21 @@ HEADER_S = 2.0
 BODY_S = 3.0
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="module", params=["auto", "h11"])
 def served(
-    tmp_path_factory: pytest.TempPathFactory, model_template: Path, datasets_dir: Path
+    request: pytest.FixtureRequest,
+    tmp_path_factory: pytest.TempPathFactory,
+    model_template: Path,
+    datasets_dir: Path,
 ) -> Iterator[str]:
+    """A live service with each guarded parser: httptools (the default when installed)
+    and h11."""
     with running_serve(
         model_template,
         tmp_path_factory.mktemp("guard"),
         datasets_dir,
         processes=0,
+        ERS_HTTP_PARSER=request.param,
         ERS_HEADER_TIMEOUT_S=str(HEADER_S),
         ERS_BODY_TIMEOUT_S=str(BODY_S),
         ERS_MAX_CONNECTIONS="40",
