@@ -101,22 +101,12 @@ class GuardedH11Protocol(H11Protocol):
     def _on_header_timeout(self) -> None:
         self._header_timer = None
         if self._waiting_for_headers() and not self.transport.is_closing():
-            logger.warning(
-                "closing a connection from %s: no complete request headers within %.0f s",
-                _peer(self.client),
-                _timeouts()[0],
-            )
-            self.transport.close()
+            _close_slow(self.transport, self.client, "no complete request headers", 0)
 
     def _on_body_timeout(self) -> None:
         self._body_timer = None
         if self.conn.their_state is h11.SEND_BODY and not self.transport.is_closing():
-            logger.warning(
-                "closing a connection from %s: request body not complete within %.0f s",
-                _peer(self.client),
-                _timeouts()[1],
-            )
-            self.transport.close()
+            _close_slow(self.transport, self.client, "request body not complete", 1)
 
 
 class GuardedHttpToolsProtocol(HttpToolsProtocol):
@@ -168,22 +158,12 @@ class GuardedHttpToolsProtocol(HttpToolsProtocol):
     def _on_header_timeout(self) -> None:
         self._header_timer = None
         if self._awaiting == "headers" and not self.transport.is_closing():
-            logger.warning(
-                "closing a connection from %s: no complete request headers within %.0f s",
-                _peer(self.client),
-                _timeouts()[0],
-            )
-            self.transport.close()
+            _close_slow(self.transport, self.client, "no complete request headers", 0)
 
     def _on_body_timeout(self) -> None:
         self._body_timer = None
         if self._awaiting == "body" and not self.transport.is_closing():
-            logger.warning(
-                "closing a connection from %s: request body not complete within %.0f s",
-                _peer(self.client),
-                _timeouts()[1],
-            )
-            self.transport.close()
+            _close_slow(self.transport, self.client, "request body not complete", 1)
 
 
 def http_protocol(parser: str = "auto") -> type[asyncio.Protocol]:
@@ -200,6 +180,14 @@ def http_protocol(parser: str = "auto") -> type[asyncio.Protocol]:
             ) from None
         return GuardedH11Protocol
     return GuardedHttpToolsProtocol
+
+
+def _close_slow(transport: asyncio.BaseTransport, client: Any, what: str, which: int) -> None:
+    """Close a connection that missed a timeout (``which``: 0 headers, 1 body), saying so."""
+    logger.warning(
+        "closing a connection from %s: %s within %.0f s", _peer(client), what, _timeouts()[which]
+    )
+    transport.close()
 
 
 def _peer(client: Any) -> str:
