@@ -272,13 +272,15 @@ def cmd_dataset_generate(args: argparse.Namespace) -> int:
             processes=args.processes,
             config=_planner_config(argparse.Namespace(max_iterations=None, seed=None)),
             on_scene=on_scene,
+            rescue_older=not args.full,
         )
     finally:
         if bar is not None:
             bar.close()
+    upgraded = f" ({report.rescued} upgraded by the rescue)" if report.rescued else ""
     print(
-        f"{args.out}: {report.written} scenes labelled, {report.skipped} already there, "
-        f"{report.seconds:.0f} s"
+        f"{args.out}: {report.written} scenes labelled{upgraded}, {report.skipped} already "
+        f"there, {report.seconds:.0f} s"
     )
     return 0
 
@@ -669,6 +671,12 @@ def build_parser() -> argparse.ArgumentParser:
     gen.add_argument("--out", required=True, help="dataset folder")
     gen.add_argument("--processes", type=_positive_int(1, 256), default=None)
     gen.add_argument("--quiet", action="store_true", help="no progress bar")
+    gen.add_argument(
+        "--full",
+        action="store_true",
+        help="label labeller-4 scenes from scratch (default: upgrade them by rescuing "
+        "their 0 cells, which gives the same labels in a fraction of the time)",
+    )
     gen.set_defaults(func=cmd_dataset_generate)
 
     store_help = "model store folder (default $ERS_DATA_DIR/models, ERS_DATA_DIR default ./data)"

@@ -81,3 +81,24 @@ def test_committed_labels_are_reproduced_byte_for_byte(index: int) -> None:
     assert json.dumps(part.cdgt[0]) == json.dumps(doc["cdgt"][row])
     assert json.dumps(part.mask[0]) == json.dumps(doc["mask"][row])
     assert sum(part.cdgt[0]) > 0, "the row checks something reachable"
+
+
+@pytest.mark.slow
+def test_generate_upgrades_a_label_without_the_rescue(tmp_path: Path) -> None:
+    """A scene labelled without the cell rescue is upgraded by the rescue alone, to the
+    same label as a scene labelled from scratch; --full relabels it instead."""
+    from ers.exact import PlannerConfig
+
+    old, fresh = tmp_path / "old", tmp_path / "fresh"
+    generate(2, 3, old, processes=1, grid=GRID, config=PlannerConfig(rescue_rolls=0))
+    up = generate(2, 3, old, processes=1, grid=GRID)
+    assert (up.written, up.skipped, up.rescued) == (2, 0, 2)
+    assert generate(2, 3, fresh, processes=1, grid=GRID).rescued == 0
+    for i in range(2):
+        a = json.loads(scene_file(old, i).read_text())
+        b = json.loads(scene_file(fresh, i).read_text())
+        assert (a["mask"], a["cdgt"], a["ers"]) == (b["mask"], b["cdgt"], b["ers"])
+        assert "rescued_from" in a["provenance"] and "rescued_from" not in b["provenance"]
+    generate(1, 3, tmp_path / "full", processes=1, grid=GRID, config=PlannerConfig(rescue_rolls=0))
+    again = generate(1, 3, tmp_path / "full", processes=1, grid=GRID, rescue_older=False)
+    assert (again.written, again.rescued) == (1, 0)

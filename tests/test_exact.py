@@ -481,3 +481,37 @@ def test_a_cell_every_tier_left_at_0_is_rescued(
     paths = cell_paths(scene, iy, ix, config=PlannerConfig())
     assert direction in paths
     assert _independently_valid(scene, iy, ix, paths[direction])
+
+
+@pytest.mark.slow
+def test_a_label_without_the_rescue_is_upgraded_to_the_label_with_it() -> None:
+    """ExactLabeller.rescue of a label made with the rescue off gives the label made with
+    it on (the way labeller-4 datasets are upgraded), and refuses a label it cannot
+    upgrade."""
+    # a 1 x 3 grid whose middle cell is cell (2, 11) of the default grid: rescued above
+    grid = Grid(x_min=0.0, x_max=0.3, y_min=-0.8, y_max=-0.7, nx=3, ny=1)
+    scene = random_scene(3, seed=880102, grid=grid)
+    with ExactLabeller(PlannerConfig(rescue_rolls=0), processes=1) as lab:
+        before = lab.label(scene)
+    with ExactLabeller(processes=1) as lab:
+        full = lab.label(scene)
+        assert lab.rescuable(full) is not None  # the rescue has run already
+        assert lab.rescuable(before) is None
+        up = lab.rescue(before)
+        # a labeller-4 label: the same configuration without the rescue's fields
+        v4 = LabelResult.from_json(before.to_json())
+        v4.provenance["labeller_version"] = "4"
+        for name in ("rescue_rolls", "rescue_seeds"):
+            del v4.provenance["budget"][name]
+        assert lab.rescuable(v4) is None
+        other = LabelResult.from_json(v4.to_json())
+        other.provenance["budget"]["max_iterations"] = 600
+        assert "another configuration" in str(lab.rescuable(other))
+        with pytest.raises(PlanningError, match="another configuration"):
+            lab.rescue(other)
+    assert before.mask[0][1] == 0 and full.mask[0][1] >> 16 & 1
+    assert (up.mask, up.cdgt, up.ers) == (full.mask, full.cdgt, full.ers)
+    assert (
+        up.provenance["rescued_from"]["labeller_version"] == before.provenance["labeller_version"]
+    )
+    assert up.provenance["stats"]["cell_rescue_successes"] >= 1

@@ -56,6 +56,11 @@ SCENE_IK_ITERATIONS = 25
 #: Offset of the rescue search's IK seed stream from the configuration's seed (another
 #: stream than the cached goals' and the repair goals').
 RESCUE_SEED_OFFSET = 7919
+#: Labeller versions whose labels are this version's without the cell rescue (version 5
+#: added only the rescue of cells that every tier left at 0): see ExactLabeller.rescue.
+RESCUE_UPGRADABLE_FROM = ("4",)
+#: The configuration fields of the rescue alone (labeller 4 had none of them).
+RESCUE_FIELDS = ("rescue_rolls", "rescue_seeds")
 #: Iterations of the rescue search's IK (from random seeds).
 RESCUE_IK_ITERATIONS = 100
 FloatArray = npt.NDArray[np.float64]
@@ -80,13 +85,21 @@ def plan_cell(
     allowed: int,
     *,
     strong: bool = False,
+    known_zero: bool = False,
 ) -> dict[int, JointPath]:
     """The counted path of every working direction of one cell (direction -> path).
 
     ``allowed`` is the mask of directions to try; ``strong`` is the empty-scene bound's
     search (every goal, ``bound_iterations_factor`` x the budget, ``bound_seeds`` seeds).
+    ``known_zero`` says that tiers 1-3 find nothing here (a label of the same
+    configuration without the rescue said 0): their goals are still made, as the rescue
+    starts from them, but their planning, which fails, is skipped.
     """
     config = planner.config
+
+    def plan(goals_: FloatArray, seed: int) -> JointPath | None:
+        return None if known_zero else planner.plan_path(start, goals_, seed)
+
     xy = _cell_xy(scene.grid, iy, ix)
     goals = cell_goals(scene.target, scene.base_z, xy, config)
     found: dict[int, JointPath] = {}
@@ -105,12 +118,12 @@ def plan_cell(
             continue
         ok3 = np.zeros((0, 6))
         ok1 = _scene_goals(planner, table, k, goals.cached(k), goals.cached_bins(k))
-        path = planner.plan_path(start, ok1, problem_seed(config, tag, k))
+        path = plan(ok1, problem_seed(config, tag, k))
         ok2 = np.zeros((0, 6))
         if path is None and config.repair_rolls > 0 and len(goals.repairs(k)):
             planner.stats.goal_repairs += 1
             ok2 = _scene_goals(planner, table, k, goals.repairs(k), goals.repair_bins_of(k))
-            path = planner.plan_path(start, ok2, problem_seed(config, tag, k, "repair"))
+            path = plan(ok2, problem_seed(config, tag, k, "repair"))
             if path is not None:
                 planner.stats.goal_repair_successes += 1
         if path is None and config.scene_search > 0 and table.n_obs:
@@ -121,7 +134,7 @@ def plan_cell(
                 pool_bins = np.concatenate([goals.cached_bins(k), goals.repair_bins_of(k)])
                 ok3 = _scene_search(planner, table, scene, xy, start, k, rolls, pool, pool_bins)
                 if len(ok3):
-                    path = planner.plan_path(start, ok3, problem_seed(config, tag, k, "scene"))
+                    path = plan(ok3, problem_seed(config, tag, k, "scene"))
                     if path is not None:
                         planner.stats.scene_search_successes += 1
         if path is None and strong:
@@ -362,9 +375,11 @@ def label_cells(
     bound: dict[Cell, int] | None,
     strong: bool = False,
     direct_first: bool = True,
+    known_zero: bool = False,
 ) -> CellLabels:
     """Label cells of ``scene.grid`` in this process. ``bound`` maps a cell to the
-    directions that may be tried there (the empty scene's mask), or None to try all 17."""
+    directions that may be tried there (the empty scene's mask), or None to try all 17.
+    ``known_zero``: see :func:`plan_cell` (every cell given is 0 without the rescue)."""
     from ers.robot.world import get_world
 
     world = get_world()
@@ -384,7 +399,9 @@ def label_cells(
             if bound is not None and not scene.obstacles:
                 m = allowed  # the empty scene's label is its bound
             else:
-                paths = plan_cell(world, planner, scene, iy, ix, allowed, strong=strong)
+                paths = plan_cell(
+                    world, planner, scene, iy, ix, allowed, strong=strong, known_zero=known_zero
+                )
                 m = sum(1 << k for k in paths)
         out.cells.append((iy, ix))
         out.mask.append(m)
@@ -520,7 +537,8 @@ def empty_scene(scene: Scene) -> Scene:
 
 
 # --------------------------------------------------------------------------- processes
-#: (mode "bound" or "scene", scene JSON, config, cells, bound as [[iy, ix, mask], ...])
+#: (mode "bound", "scene" or "rescue" (cells known to be 0 without the rescue), scene
+#: JSON, config, cells, bound as [[iy, ix, mask], ...])
 Task = tuple[str, str, dict[str, Any], list[Cell], list[list[int]] | None]
 
 
@@ -537,7 +555,7 @@ def _chunk_worker(task: Task) -> CellLabels:
             write_bound(key, _cell_xy(scene.grid, iy, ix, pts), m)
         return res
     bound = None if bound_rows is None else {(r[0], r[1]): r[2] for r in bound_rows}
-    return label_cells(scene, cells, config=config, bound=bound)
+    return label_cells(scene, cells, config=config, bound=bound, known_zero=mode == "rescue")
 
 
 def default_processes() -> int:
@@ -849,6 +867,69 @@ class ExactLabeller:
         return merge_partials(
             scene, parts, config=self.config, normaliser=self.normaliser(scene.target, scene.base_z)
         )
+
+    def rescuable(self, label: LabelResult) -> str | None:
+        """Why :meth:`rescue` cannot upgrade ``label``, or None when it can: the label
+        must be this configuration's without the rescue (labeller 4, or this version with
+        ``rescue_rolls=0``), of the same arm and bound, with the rescue on here."""
+        prov = label.provenance
+        grid = label.scene.grid
+        budget = prov.get("budget")
+        mine = self.config.to_dict()
+        version = prov.get("labeller_version")
+        if self.config.rescue_rolls <= 0:
+            return "the rescue is off in this configuration (rescue_rolls=0)"
+        if not isinstance(budget, dict):
+            return "the label records no configuration"
+        if version in RESCUE_UPGRADABLE_FROM:
+            same = budget == {k: v for k, v in mine.items() if k not in RESCUE_FIELDS}
+        elif version == LABELLER_VERSION:
+            same = budget == {**mine, "rescue_rolls": 0}
+        else:
+            return f"labeller {version} labels are not this labeller's without the rescue"
+        if not same:
+            return "the label was made with another configuration"
+        if prov.get("arm_model_hash") != arm.arm_model_hash():
+            return "the label was made with another arm model"
+        if prov.get("bound_key") != bound_key(label.scene.target, label.scene.base_z, self.config):
+            return "the label was made with another empty-scene bound"
+        if np.asarray(label.mask).shape != (grid.ny, grid.nx):
+            return f"the label's mask is not {grid.ny} x {grid.nx}"
+        return None
+
+    def rescue(self, label: LabelResult) -> LabelResult:
+        """``label`` with its 0 cells rescued: the label that :meth:`label` gives its scene
+        (tiers 1-3 are the same code and configuration, and the rescue runs only where
+        they found nothing), made by planning only the rescue. ``label`` must pass
+        :meth:`rescuable`; its own provenance is kept under ``rescued_from``."""
+        why = self.rescuable(label)
+        if why is not None:
+            raise PlanningError(f"cannot rescue this label: {why}")
+        t0 = time.perf_counter()
+        scene, grid = label.scene, label.scene.grid
+        norm = self.normaliser(scene.target, scene.base_z)
+        mask = np.asarray(label.mask, dtype=np.int64)
+        cells = [(iy, ix) for iy in range(grid.ny) for ix in range(grid.nx) if mask[iy, ix] == 0]
+        bound = self.bound(scene.target, scene.base_z, grid, cells)
+        res = self._run("rescue", scene, cells, bound, "rescue")
+        for (iy, ix), m in zip(res.cells, res.mask, strict=True):
+            mask[iy, ix] = m
+        cdgt = [[int(v).bit_count() for v in row] for row in mask.tolist()]
+        part = PartialLabel(
+            rows=list(range(grid.ny)),
+            cdgt=cdgt,
+            mask=mask.tolist(),
+            stats=dataclasses.asdict(res.stats),
+            seconds=time.perf_counter() - t0,
+        )
+        out = merge_partials(scene, [part], config=self.config, normaliser=norm)
+        out.provenance["seconds"] = round(time.perf_counter() - t0, 3)
+        out.provenance["processes"] = self.processes
+        old = label.provenance
+        out.provenance["rescued_from"] = {
+            k: old[k] for k in ("code_version", "labeller_version", "seconds", "stats") if k in old
+        }
+        return out
 
     def label(self, scene: Scene, *, _t0: float | None = None) -> LabelResult:
         """The whole grid of ``scene``."""

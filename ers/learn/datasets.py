@@ -25,7 +25,7 @@ from typing import Any
 from ers.errors import SceneError
 from ers.exact import LABELLER_VERSION, ExactLabeller, LabelResult, PlannerConfig
 from ers.fileio import atomic_write_json
-from ers.scene import Grid
+from ers.scene import Grid, Scene
 from ers.scene.generator import random_scene
 
 #: Obstacle counts of the paper's scenes (DESIGN section 2).
@@ -53,6 +53,8 @@ class GenerateReport:
     skipped: int
     seconds: float
     label_seconds: float
+    #: of ``written``: older labels upgraded by the rescue alone (ExactLabeller.rescue)
+    rescued: int = 0
 
 
 def _is_finished(path: Path, config: PlannerConfig) -> bool:
@@ -70,6 +72,18 @@ def _is_finished(path: Path, config: PlannerConfig) -> bool:
     )
 
 
+def _older_label(path: Path, lab: ExactLabeller, scene: Scene) -> LabelResult | None:
+    """The label in ``path`` when the rescue alone makes it this labeller's (see
+    ExactLabeller.rescuable) and it is of ``scene``; None otherwise (it is relabelled)."""
+    try:
+        old = LabelResult.from_json(json.loads(path.read_text()))
+    except (OSError, ValueError, SceneError):
+        return None
+    if old.scene.digest() != scene.digest() or lab.rescuable(old) is not None:
+        return None
+    return old
+
+
 def generate(
     n_scenes: int,
     base_seed: int,
@@ -80,11 +94,14 @@ def generate(
     on_scene: Callable[[int, int, float], None] | None = None,
     labeller_progress: Any = None,
     grid: Grid | None = None,
+    rescue_older: bool = True,
 ) -> GenerateReport:
     """Label scenes 0..n_scenes-1 of the dataset with ``base_seed`` into ``out_dir``.
 
     ``on_scene(done, total, seconds)`` is called after every scene (written or skipped).
-    ``grid`` overrides the default 20 x 20 grid (tests use small ones).
+    ``grid`` overrides the default 20 x 20 grid (tests use small ones). A label of labeller
+    4 (this one without the cell rescue) is upgraded by the rescue of its 0 cells, which
+    gives the same label as labelling it again, unless ``rescue_older`` is False.
     """
     if not 1 <= n_scenes <= MAX_SCENES:
         raise SceneError(f"--scenes must be within 1..{MAX_SCENES}, got {n_scenes}")
@@ -95,7 +112,7 @@ def generate(
     for stale in out_dir.glob(".scene-*.tmp"):
         stale.unlink(missing_ok=True)
     t0 = time.perf_counter()
-    written = skipped = 0
+    written = skipped = rescued = 0
     label_seconds = 0.0
     with ExactLabeller(config, processes=processes, progress=labeller_progress) as lab:
         for i in range(n_scenes):
@@ -105,7 +122,9 @@ def generate(
             else:
                 n, seed = scene_spec(base_seed, i)
                 scene = random_scene(n, seed, grid=grid)
-                res = lab.label(scene)
+                old = _older_label(path, lab, scene) if rescue_older and path.exists() else None
+                res = lab.label(scene) if old is None else lab.rescue(old)
+                rescued += old is not None
                 doc = res.to_json()
                 doc.update({"index": i, "obstacle_count": n, "scene_seed": seed})
                 atomic_write_json(path, doc)
@@ -113,7 +132,7 @@ def generate(
                 label_seconds += float(res.provenance["seconds"])
             if on_scene:
                 on_scene(i + 1, n_scenes, time.perf_counter() - t0)
-    return GenerateReport(written, skipped, time.perf_counter() - t0, label_seconds)
+    return GenerateReport(written, skipped, time.perf_counter() - t0, label_seconds, rescued)
 
 
 def iter_dataset(data_dir: Path) -> Iterator[tuple[Path, dict[str, Any]]]:
