@@ -12,6 +12,8 @@ Starts ``ers serve`` (no labelling workers, its own Redis, a temporary data dir 
 2. Plain estimates from 4 clients (each request different, so each is computed) for
    ``--duration-s``, first alone and then while one client keeps verifying: p50 and p99
    of the plain estimates in both phases. Target: p99 <= 30 ms while verifying.
+   With ``--rate R`` each client sends R requests/s on a schedule (a controller's rate)
+   instead of back to back (which saturates both cores by itself).
 """
 
 from __future__ import annotations
@@ -61,19 +63,29 @@ def _nudged(scene: dict[str, Any], i: int) -> dict[str, Any]:
 
 
 def _plain_clients(
-    url: str, clients: int, duration_s: float, scenes: list[dict[str, Any]]
+    url: str, clients: int, duration_s: float, scenes: list[dict[str, Any]], rate: float = 0.0
 ) -> list[float]:
+    """Latencies (s) of plain estimates from ``clients`` threads: back to back, or with
+    ``rate`` > 0 each client sending ``rate`` requests/s on a fixed schedule (latency from
+    the scheduled send, so a late server is not hidden by sending less)."""
     out: list[float] = []
     lock = threading.Lock()
+    begin = time.perf_counter()
     stop = time.monotonic() + duration_s
 
     def run(k: int) -> None:
         with httpx.Client(base_url=url, timeout=30) as c:
             i = 0
+            due = begin + (k / (rate * clients) if rate > 0 else 0.0)
             while time.monotonic() < stop:
                 body = _nudged(scenes[(k * 997 + i) % len(scenes)], k * 100_000 + i)
                 i += 1
-                t0 = time.perf_counter()
+                if rate > 0:
+                    time.sleep(max(0.0, due - time.perf_counter()))
+                    t0 = due
+                    due += 1.0 / rate
+                else:
+                    t0 = time.perf_counter()
                 r = c.post("/v1/estimate", json=body)
                 dt = time.perf_counter() - t0
                 if r.status_code == 200:
@@ -95,6 +107,12 @@ def main() -> int:
     ap.add_argument("--api-processes", type=int, default=2)
     ap.add_argument(
         "--data-dir", type=Path, default=None, help="ERS_DATA_DIR (default: a temp dir)"
+    )
+    ap.add_argument(
+        "--rate",
+        type=float,
+        default=0.0,
+        help="plain requests/s per client on a fixed schedule (0: back to back)",
     )
     args = ap.parse_args()
     from service.embedded_redis import free_port
@@ -139,8 +157,9 @@ def main() -> int:
         print(f"verify.top_k=5, 20 x 20, one request at a time: {_pcts(times)}")
         print(f"  recommended a verified reachable cell in {reach} of {len(scenes)} scenes")
         plain = _scenes(400, 93_000)
-        alone = _plain_clients(url, 4, args.duration_s, plain)
-        print(f"plain estimates, 4 clients, alone: {_pcts(alone)}")
+        how = f"{args.rate:g} req/s each" if args.rate > 0 else "back to back"
+        alone = _plain_clients(url, 4, args.duration_s, plain, args.rate)
+        print(f"plain estimates, 4 clients ({how}), alone: {_pcts(alone)}")
         stop = [False]
         vtimes: list[float] = []
 
@@ -156,10 +175,10 @@ def main() -> int:
 
         vt = threading.Thread(target=verifier)
         vt.start()
-        during = _plain_clients(url, 4, args.duration_s, plain)
+        during = _plain_clients(url, 4, args.duration_s, plain, args.rate)
         stop[0] = True
         vt.join()
-        print(f"plain estimates, 4 clients, while one client verifies: {_pcts(during)}")
+        print(f"plain estimates, 4 clients ({how}), while one client verifies: {_pcts(during)}")
         print(f"  verifications meanwhile: {_pcts(vtimes)}")
         return 0
     finally:
