@@ -1,4 +1,6 @@
-"""Summary of a committed dataset (prints the figures quoted in datasets/README.md).
+"""Summary of a committed dataset (prints the figures quoted in datasets/README.md), per
+labeller version; labels upgraded by the rescue (``provenance.rescued_from``) apart, as
+their time is the upgrade's.
 
 .venv/bin/python bench/dataset_summary.py datasets/train datasets/eval
 """
@@ -18,7 +20,9 @@ def main(argv: list[str]) -> int:
         all_docs = [doc for _, doc in iter_dataset(Path(d))]
         by_version: dict[str, list[dict]] = {}
         for doc in all_docs:
-            by_version.setdefault(str(doc["provenance"]["labeller_version"]), []).append(doc)
+            prov = doc["provenance"]
+            how = ", upgraded by the rescue" if "rescued_from" in prov else ""
+            by_version.setdefault(f"{prov['labeller_version']}{how}", []).append(doc)
         for version, docs in sorted(by_version.items()):
             secs = [float(doc["provenance"]["seconds"]) for doc in docs]
             counts = Counter(int(doc["obstacle_count"]) for doc in docs)
