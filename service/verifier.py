@@ -30,8 +30,11 @@ VERIFY_NICE = 5
 _labeller: Any = None
 
 
-def _init() -> None:  # pragma: no cover - runs in the pool's process
+def _init(parent_pid: int) -> None:  # pragma: no cover - runs in the pool's process
+    from ers.proc import exit_when_orphaned
+
     os.nice(VERIFY_NICE)
+    exit_when_orphaned(parent_pid)  # an API process killed outright leaves no planner behind
 
 
 def _verify(scene_json: str, cells: list[tuple[int, int]], with_paths: bool) -> Any:
@@ -62,6 +65,7 @@ class Verifier:
                     max_workers=self.processes,
                     mp_context=mp.get_context("spawn"),
                     initializer=_init,
+                    initargs=(os.getpid(),),
                 )
             return self._pool
 

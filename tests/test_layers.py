@@ -13,7 +13,8 @@ REPO = Path(__file__).resolve().parents[1]
 ERS = REPO / "ers"
 
 #: What each subpackage of ers may import of ours (besides itself and the shared
-#: ``ers.errors`` / ``ers.fileio``).
+#: ``ers.errors`` / ``ers.fileio`` / ``ers.settings`` / ``ers.proc``, which import
+#: nothing of ours).
 ALLOWED: dict[str, set[str]] = {
     "scene": set(),
     "robot": {"scene"},
@@ -63,7 +64,7 @@ def test_a_layer_imports_only_the_layers_below_it(room: str) -> None:
             if top in OURS_OUTSIDE_ERS:
                 bad.append(f"{f.relative_to(REPO)} imports {mod}")
             other = _room(mod)
-            shared = {room, "errors", "fileio", "settings"}
+            shared = {room, "errors", "fileio", "settings", "proc"}
             if other and other not in shared and other not in ALLOWED[room]:
                 bad.append(f"{f.relative_to(REPO)} imports {mod}")
     assert not bad, "\n".join(bad)

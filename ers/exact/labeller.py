@@ -558,6 +558,14 @@ def _chunk_worker(task: Task) -> CellLabels:
     return label_cells(scene, cells, config=config, bound=bound, known_zero=mode == "rescue")
 
 
+def _pool_init(parent_pid: int) -> None:
+    """In each pool process: exit when the labeller's process is gone (killed outright,
+    e.g. a worker's work horse or ``ers dataset generate``), instead of labelling on."""
+    from ers.proc import exit_when_orphaned
+
+    exit_when_orphaned(parent_pid)
+
+
 def default_processes() -> int:
     return max(1, os.cpu_count() or 1)
 
@@ -719,7 +727,10 @@ class ExactLabeller:
             return map(_chunk_worker, tasks)
         if self._pool is None:
             self._pool = ProcessPoolExecutor(
-                max_workers=self.processes, mp_context=mp.get_context("spawn")
+                max_workers=self.processes,
+                mp_context=mp.get_context("spawn"),
+                initializer=_pool_init,
+                initargs=(os.getpid(),),
             )
         return self._pool.map(_chunk_worker, tasks)
 
