@@ -29,8 +29,48 @@ def test_per_tree_outputs_match_scikit_learn_exactly() -> None:
             for t, c in zip(trees, cols, strict=True)
         ]
     )
+    assert forest.layout == "ranked"
     np.testing.assert_array_equal(got, want)
     assert forest.predict_all(probe[:0]).shape == (25, 0)
+    # the two fallback layouts walk the same trees to the same leaves
+    forest._ranked = None
+    assert forest.layout == "packed"
+    np.testing.assert_array_equal(forest.predict_all(probe), want)
+    forest._packed = None
+    assert forest.layout == "plain"
+    np.testing.assert_array_equal(forest.predict_all(probe), want)
+
+
+def test_values_on_a_threshold_and_between_close_thresholds_rank_exactly() -> None:
+    """A probe equal to a threshold goes left, the next float32 up goes right, in the
+    ranked layout as in scikit-learn, for a forest with 9 features (packed instead: 3
+    bits hold at most 8) as for one with 8."""
+    rng = np.random.default_rng(3)
+    for n_features, layout in ((8, "ranked"), (9, "packed")):
+        x = rng.random((800, n_features)).astype(np.float32)
+        y = x @ rng.random(n_features)
+        model = BaggingRegressor(
+            estimator=DecisionTreeRegressor(), n_estimators=5, random_state=0
+        ).fit(x, y)
+        trees = [e.tree_ for e in model.estimators_]
+        cols = [np.asarray(f, dtype=np.int64) for f in model.estimators_features_]
+        forest = CompactForest.from_sklearn(trees, cols)
+        assert forest.layout == layout
+        internal = forest.left >= 0
+        thr = forest.threshold[internal][:50]
+        feat = forest.feature[internal][:50].astype(np.int64)
+        probe = np.repeat(x[:1], 3 * len(thr), axis=0)
+        for k, (t, f) in enumerate(zip(thr, feat, strict=True)):
+            probe[3 * k, f] = t
+            probe[3 * k + 1, f] = np.nextafter(t, np.float32(np.inf))
+            probe[3 * k + 2, f] = np.nextafter(t, np.float32(-np.inf))
+        want = np.stack(
+            [
+                t.predict(np.ascontiguousarray(probe[:, c])).reshape(-1)
+                for t, c in zip(trees, cols, strict=True)
+            ]
+        )
+        np.testing.assert_array_equal(forest.predict_all(probe), want)
 
 
 def test_a_forest_whose_left_children_do_not_follow_their_parents_is_walked_plainly() -> None:

@@ -1,20 +1,40 @@
 """Compact, compiled evaluation of a forest of CART regression trees.
 
 scikit-learn keeps 64 bytes per node; an estimate touches every tree, so on a 20 x 20
-grid the time goes into streaming ~50 MB of nodes through the cache, not into
-arithmetic. Here the 200 trees are packed into flat arrays (feature int8, threshold
-float32, children int32: 13 bytes a node) and traversed by a numba-compiled loop, in
-one thread: an estimate must stay fast while workers keep every core busy, and a parallel
+grid the time goes into fetching nodes through the cache, not into arithmetic. Here the
+200 trees are packed into flat arrays and traversed by a numba-compiled loop, in one
+thread: an estimate must stay fast while workers keep every core busy, and a parallel
 loop waits for its slowest thread.
+
+Three layouts, the most compact one the forest allows (``CompactForest.layout``):
+
+``ranked`` (4 bytes a node, the usual case)
+    A threshold is replaced by its rank among the sorted distinct thresholds of its
+    feature, and each sample's features by their ranks among the same thresholds (the
+    number of thresholds below the value): ``x <= t_j`` exactly when ``rank(x) <= j``,
+    so every comparison gives the same answer as on the floats. One uint32 a node holds
+    the rank (16 bits), the feature (3 bits) and the offset of the right child (13 bits;
+    the left child is the next node, scikit-learn builds depth first); a leaf has offset
+    0 and holds the index of its value in a leaves-only array. Half the bytes of the
+    ``packed`` layout and a quarter of the value array: on this machine the forest's
+    3 MB did not stay in the 512 kB L2 cache, and every node fetched from L3 cost more
+    than the arithmetic. Four samples are walked through a tree side by side, so that
+    their cache misses overlap.
+``packed`` (8 bytes a node)
+    threshold (float32) and, in one uint32, right child and feature; for forests with
+    more than 8 features, 65,536 distinct thresholds of a feature or 8,192 nodes a tree.
+``plain``
+    separate arrays, for stored forests whose left children do not follow their parents.
 
 Exactness: scikit-learn sends x left when ``x <= threshold`` with float32 x and a float64
 threshold. The float32 threshold stored here is the largest float32 not above the float64
 one, so for every float32 x the comparison gives the same answer: per-tree outputs are
-identical to ``tree_.predict`` (tests/test_forest.py checks this).
+identical to ``tree_.predict`` in every layout (tests/test_forest.py checks this).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numba
@@ -67,6 +87,96 @@ def _predict_packed(
             out[t, i] = value[node]
 
 
+#: Bits of a ranked node word: right-child offset (0 at a leaf), feature, threshold rank.
+_REL_BITS = 13
+_FEATURE_BITS = 3
+_RANK_SHIFT = _REL_BITS + _FEATURE_BITS
+
+
+@numba.njit(cache=True, nogil=True)  # type: ignore[misc]
+def _ranks(x: Any, sorted_thr: Any, starts: Any, out: Any) -> None:  # pragma: no cover
+    # out[i, f] = number of distinct thresholds of feature f below x[i, f] (binary search
+    # in sorted_thr[starts[f]:starts[f + 1]])
+    n = x.shape[0]
+    for f in range(starts.shape[0] - 1):
+        lo0 = starts[f]
+        hi0 = starts[f + 1]
+        for i in range(n):
+            v = x[i, f]
+            lo = lo0
+            hi = hi0
+            while lo < hi:
+                mid = (lo + hi) >> 1
+                if sorted_thr[mid] < v:
+                    lo = mid + 1
+                else:
+                    hi = mid
+            out[i, f] = lo - lo0
+
+
+@numba.njit(cache=True, nogil=True)  # type: ignore[misc]
+def _predict_ranked(
+    xr: Any, words: Any, leaf_value: Any, roots: Any, out: Any
+) -> None:  # pragma: no cover - compiled
+    # A node word w: right-child offset r = w & 0x1FFF (0: leaf), feature (w >> 13) & 7,
+    # threshold rank w >> 16; at a leaf, w >> 13 indexes leaf_value. A step adds 1 (left),
+    # r (right) or 0 (a lane already at its leaf waits for the other three).
+    n_trees = roots.shape[0]
+    n = xr.shape[0]
+    for t in range(n_trees):
+        root = roots[t]
+        i = 0
+        while i + 4 <= n:
+            a = root
+            b = root
+            c = root
+            d = root
+            wa = words[root]
+            wb = wa
+            wc = wa
+            wd = wa
+            ra = wa & 0x1FFF
+            rb = ra
+            rc = ra
+            rd = ra
+            while (ra | rb | rc | rd) != 0:
+                a += 0 if ra == 0 else (1 if xr[i, (wa >> 13) & 7] <= (wa >> 16) else ra)
+                b += 0 if rb == 0 else (1 if xr[i + 1, (wb >> 13) & 7] <= (wb >> 16) else rb)
+                c += 0 if rc == 0 else (1 if xr[i + 2, (wc >> 13) & 7] <= (wc >> 16) else rc)
+                d += 0 if rd == 0 else (1 if xr[i + 3, (wd >> 13) & 7] <= (wd >> 16) else rd)
+                wa = words[a]
+                wb = words[b]
+                wc = words[c]
+                wd = words[d]
+                ra = wa & 0x1FFF
+                rb = wb & 0x1FFF
+                rc = wc & 0x1FFF
+                rd = wd & 0x1FFF
+            out[t, i] = leaf_value[wa >> 13]
+            out[t, i + 1] = leaf_value[wb >> 13]
+            out[t, i + 2] = leaf_value[wc >> 13]
+            out[t, i + 3] = leaf_value[wd >> 13]
+            i += 4
+        while i < n:
+            node = root
+            w = words[node]
+            r = w & 0x1FFF
+            while r != 0:
+                node += 1 if xr[i, (w >> 13) & 7] <= (w >> 16) else r
+                w = words[node]
+                r = w & 0x1FFF
+            out[t, i] = leaf_value[w >> 13]
+            i += 1
+
+
+@dataclass(frozen=True)
+class _Ranked:
+    words: npt.NDArray[np.uint32]
+    leaf_value: FloatArray
+    sorted_thr: npt.NDArray[np.float32]  # each feature's distinct thresholds, ascending
+    starts: npt.NDArray[np.int64]  # feature f's run: sorted_thr[starts[f]:starts[f + 1]]
+
+
 #: The arrays of a forest, their dtypes: what a model artifact stores (format 3).
 ARRAYS = {
     "feature": np.int8,
@@ -107,6 +217,7 @@ class CompactForest:
         self.value = value
         self.roots = roots
         self._packed = self._pack()
+        self._ranked = self._rank() if self._packed is not None else None
 
     def _pack(self) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.uint32]] | None:
         """The nodes as (n, 2) records of threshold and link, when the layout allows it
@@ -127,6 +238,50 @@ class CompactForest:
         right = np.where(internal, self.right, 0).astype(np.uint32)
         rec[:, 1] = right | (feat << np.uint32(24))
         return rec.view(np.float32), rec
+
+    def _rank(self) -> _Ranked | None:
+        """The ranked layout (module docstring), or None when the forest exceeds it
+        (more than 8 features, a right child 8,192 nodes or more after its parent,
+        65,536 distinct thresholds of one feature, or 2**19 leaves)."""
+        n = len(self.left)
+        internal = self.left >= 0
+        leaf = ~internal
+        n_features = int(self.feature.max()) + 1 if len(self.feature) else 1
+        rel = np.where(internal, self.right - np.arange(n), 0)
+        if (
+            n_features > 1 << _FEATURE_BITS
+            or (internal.any() and int(rel.max()) >= 1 << _REL_BITS)
+            or int(leaf.sum()) >= 1 << (32 - _REL_BITS)
+        ):
+            return None
+        rank = np.zeros(n, dtype=np.uint32)
+        runs = []
+        for f in range(n_features):
+            sel = internal & (self.feature == f)
+            distinct = np.unique(self.threshold[sel])
+            if len(distinct) > 1 << (32 - _RANK_SHIFT):
+                return None
+            rank[sel] = np.searchsorted(distinct, self.threshold[sel])
+            runs.append(distinct)
+        leaf_index = (np.cumsum(leaf) - 1).astype(np.uint32)
+        words = np.where(
+            internal,
+            (rank << np.uint32(_RANK_SHIFT))
+            | (self.feature.astype(np.uint32) << np.uint32(_REL_BITS))
+            | rel.astype(np.uint32),
+            leaf_index << np.uint32(_REL_BITS),
+        ).astype(np.uint32)
+        return _Ranked(
+            words=words,
+            leaf_value=np.ascontiguousarray(self.value[leaf]),
+            sorted_thr=np.concatenate(runs).astype(np.float32),
+            starts=np.concatenate([[0], np.cumsum([len(r) for r in runs])]).astype(np.int64),
+        )
+
+    @property
+    def layout(self) -> str:
+        """``ranked``, ``packed`` or ``plain`` (module docstring)."""
+        return "ranked" if self._ranked else "packed" if self._packed else "plain"
 
     @classmethod
     def from_sklearn(cls, trees: list[Any], cols: list[npt.NDArray[np.int64]]) -> CompactForest:
@@ -227,7 +382,16 @@ class CompactForest:
         """(n_trees, N) outputs for a float32 (N, n_features) matrix."""
         x = np.ascontiguousarray(x, dtype=np.float32)
         out = np.empty((self.n_trees, len(x)), dtype=np.float64)
-        if len(x) and self._packed is not None:
+        if len(x) and self._ranked is not None:
+            rk = self._ranked
+            if x.shape[1] < len(rk.starts) - 1:
+                raise ForestError(
+                    f"the forest uses {len(rk.starts) - 1} features, x has {x.shape[1]}"
+                )
+            xr = np.empty((len(x), len(rk.starts) - 1), dtype=np.int32)
+            _ranks(x, rk.sorted_thr, rk.starts, xr)
+            _predict_ranked(xr, rk.words, rk.leaf_value, self.roots, out)
+        elif len(x) and self._packed is not None:
             thr, link = self._packed
             _predict_packed(x, thr[:, 0], link[:, 1], self.value, self.roots, out)
         elif len(x):
