@@ -372,3 +372,35 @@ def test_grid_features_shape_and_dtype() -> None:
     assert empty.shape == (2, 4, 5)
     assert empty.dtype == np.float64
     np.testing.assert_array_equal(empty[..., L3], L3_CAP_M)
+
+
+def test_compiled_path_gives_the_numpy_paths_values_bit_for_bit() -> None:
+    """Yaw-only scenes take the compiled kernel; a model trained on the numpy path's
+    features must see the same values at serving time, so every column is compared
+    exactly: on grid cells, random points, points inside and on the edge of footprints,
+    ties between two equal boxes, and the target itself."""
+    from ers.estimate.features import _numpy_features
+    from ers.scene.generator import random_scene
+
+    rng = np.random.default_rng(7)
+    scenes = [random_scene(1 + k % 9, 1000 + k) for k in range(40)]
+    scenes.append(scene_of(box(0.5, 0.3, 0.2, 0.2), box(0.5, -0.3, 0.2, 0.2)))  # ties
+    scenes.append(scene_of(box(1.0, 0.0, 0.2, 0.2, yaw=0.7), SQUARE))
+    for scene in scenes:
+        corners = np.concatenate([o.footprint() for o in scene.obstacles])
+        pts = np.concatenate(
+            [
+                scene.grid.points().reshape(-1, 2),
+                rng.uniform(-1.5, 1.5, (100, 2)),
+                [[0.0, 0.0], [0.5, 0.0], [-0.5, 0.0]],
+                np.array([o.center[:2] for o in scene.obstacles]),
+                corners,
+                (corners + np.roll(corners, 1, axis=0)) / 2.0,
+            ]
+        )
+        fast = compute_features(scene, pts)
+        l2 = np.sqrt(pts[:, 0] * pts[:, 0] + pts[:, 1] * pts[:, 1])
+        out = np.empty_like(fast)
+        out[:, 1] = l2
+        slow = _numpy_features(list(scene.obstacles), pts, l2, out, None)
+        np.testing.assert_array_equal(fast, slow)

@@ -57,7 +57,9 @@ half-axis vectors), which gives its projection on any axis in closed form.
 from __future__ import annotations
 
 import math
+from typing import Any
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -257,6 +259,120 @@ class _Zonogons:
         return half
 
 
+# --- compiled path (yaw-only obstacles) ---------------------------------------------------
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")  # type: ignore[misc]
+def _yaw_only_kernel(
+    px: Any,
+    py: Any,
+    rect: Any,
+    zono: Any,
+    volumes: Any,
+    out: Any,
+) -> None:  # pragma: no cover - compiled
+    # The numpy path below, point by point and in the same order of operations, so the
+    # values are bit for bit the same (tests/test_features.py compares every column):
+    # rect[j] = cx, cy, cos, sin, hx, hy of _Rects; zono[g, j] = cx, cy, gx, gy, norm,
+    # neg_inv_norm, pmin, pmax of _Zonogons.
+    n = px.shape[0]
+    m = rect.shape[0]
+    n_gen = zono.shape[0]
+    for i in range(n):
+        x = px[i]
+        y = py[i]
+        l2 = math.sqrt(x * x + y * y)
+        safe = 1.0 if l2 == 0.0 else l2
+        ux = x / safe
+        uy = y / safe
+        best_d = np.inf
+        best_ox = 0.0
+        best_oy = 0.0
+        half = np.inf
+        ff = 0.0
+        for j in range(m):
+            cx, cy, co, si, hx, hy = (
+                rect[j, 0],
+                rect[j, 1],
+                rect[j, 2],
+                rect[j, 3],
+                rect[j, 4],
+                rect[j, 5],
+            )
+            rx = x - cx
+            ry = y - cy
+            lx = rx * co + ry * si
+            ly = ry * co - rx * si
+            ex = lx - min(max(lx, -hx), hx)
+            ey = ly - min(max(ly, -hy), hy)
+            d = math.sqrt(ex * ex + ey * ey)
+            if d < best_d:
+                best_d = d
+                best_ox = ey * si - ex * co
+                best_oy = -(ex * si + ey * co)
+            dd = max(d, FF_DISTANCE_FLOOR_M)
+            ff += volumes[j] / (dd * dd)
+            # L3: the largest free half-width against footprint j (_Zonogons.half_widths)
+            zcx = zono[0, j, 0]
+            zcy = zono[0, j, 1]
+            s_rad = 0.0
+            gn_abs = 0.0
+            for g in range(n_gen):
+                gx = zono[g, j, 2]
+                gy = zono[g, j, 3]
+                s_rad += abs(gx * ux + gy * uy)
+                gn_abs += abs(gy * ux - gx * uy)
+            s_mid = zcx * ux + zcy * uy
+            v_mid = zcy * ux - zcx * uy
+            thr = abs(v_mid) - gn_abs
+            thr_e = np.nan
+            for g in range(n_gen):
+                gx = zono[g, j, 2]
+                gy = zono[g, j, 3]
+                gu = gx * ux + gy * uy
+                gn = gy * ux - gx * uy
+                a = gn * (l2 * zono[g, j, 5])
+                gap = max(zono[g, j, 6] - max(a, 0.0), min(a, 0.0) - zono[g, j, 7])
+                te = gap * zono[g, j, 4] / abs(gu)
+                if thr_e != thr_e or te > thr_e:  # np.fmax: NaN loses
+                    thr_e = te
+            if thr_e == thr_e and thr_e > thr:
+                thr = thr_e
+            if not ((s_mid + s_rad < 0.0) or (s_mid - s_rad > l2)):
+                h = max(thr, 0.0)
+                if h < half:
+                    half = h
+        out[i, 0] = min(best_d, L1_CAP_M)
+        out[i, 1] = l2
+        if best_d == 0.0 or l2 == 0.0:
+            out[i, 2] = 0.0
+        else:
+            out[i, 2] = math.atan2(abs(best_oy * x - best_ox * y), -(best_ox * x + best_oy * y))
+        out[i, 3] = min(2.0 * half, L3_CAP_M)
+        out[i, 4] = ff
+
+
+def _yaw_only_features(obstacles: list[Obstacle], pts: FloatArray, out: FloatArray) -> None:
+    """``compute_features`` for yaw-only obstacles and FF over all of them, compiled."""
+    rects = _Rects(obstacles)
+    rect = np.hstack([rects.cx, rects.cy, rects.cos, rects.sin, rects.hx, rects.hy])
+    z = _Zonogons(obstacles)
+    n_gen, m = z.gx.shape[0], z.gx.shape[1]
+    zono = np.empty((n_gen, m, 8), dtype=np.float64)
+    zono[:, :, 0] = z.cx[:, 0]
+    zono[:, :, 1] = z.cy[:, 0]
+    zono[:, :, 2] = z.gx[..., 0]
+    zono[:, :, 3] = z.gy[..., 0]
+    zono[:, :, 4] = z.norm[..., 0]
+    zono[:, :, 5] = z.neg_inv_norm[..., 0]
+    zono[:, :, 6] = z.pmin[..., 0]
+    zono[:, :, 7] = z.pmax[..., 0]
+    volumes = np.array([o.volume() for o in obstacles], dtype=np.float64)
+    _yaw_only_kernel(
+        np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]), rect, zono, volumes, out
+    )
+
+
 # --- features -----------------------------------------------------------------------------
 
 
@@ -305,6 +421,28 @@ def compute_features(
         out[:, 4] = 0.0
         return out
 
+    m = len(obstacles)
+    if (ff_n_closest is None or ff_n_closest >= m) and all(o.is_yaw_only() for o in obstacles):
+        _yaw_only_features(obstacles, pts, out)
+        if np.any(l2 == 0.0):  # the target's own cell: L3 from the clearance there
+            origin = np.zeros((1, 2))
+            clear = min(float(point_polygon_distance(origin, o.footprint())[0]) for o in obstacles)
+            out[l2 == 0.0, 3] = min(2.0 * clear, L3_CAP_M)
+        return out
+    return _numpy_features(obstacles, pts, l2, out, ff_n_closest)
+
+
+def _numpy_features(
+    obstacles: list[Obstacle],
+    pts: FloatArray,
+    l2: FloatArray,
+    out: FloatArray,
+    ff_n_closest: int | None,
+) -> FloatArray:
+    """``compute_features`` vectorised with numpy, for any convex footprints."""
+    n_pts = pts.shape[0]
+    px = np.ascontiguousarray(pts[:, 0])
+    py = np.ascontiguousarray(pts[:, 1])
     m = len(obstacles)
     rect_idx = [j for j, o in enumerate(obstacles) if o.is_yaw_only()]
     poly_idx = [j for j, o in enumerate(obstacles) if not o.is_yaw_only()]
