@@ -10,6 +10,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Annotated, Any
 
+import orjson
 from fastapi import (
     APIRouter,
     Body,
@@ -348,6 +349,14 @@ async def _estimate_where_it_fits(
     return await run_in_threadpool(_estimate, state, body, png)
 
 
+def encode_document(doc: dict[str, Any]) -> bytes:
+    """Compact JSON of an estimate document (orjson: a tenth of ``json.dumps``'s time).
+
+    orjson writes NaN as null where ``json.dumps(allow_nan=False)`` raised; an estimate
+    document never holds one (``estimate_document`` refuses a non-finite grid)."""
+    return orjson.dumps(doc, option=orjson.OPT_SERIALIZE_NUMPY)
+
+
 def _estimate(state: ServiceState, body: EstimateRequest, png: bool) -> Response:
     model = state.models.current()
     media = PNG if png else JSON
@@ -392,7 +401,7 @@ def _estimate(state: ServiceState, body: EstimateRequest, png: bool) -> Response
         title = f"Estimated ERS (model {model.manifest.version})"
         out = render_png(doc, title=title, scene=scene)
     else:
-        out = json.dumps(doc, separators=(",", ":"), allow_nan=False).encode()
+        out = encode_document(doc)
     state.responses.put(key, out)
     return Response(out, media_type=media, headers={"X-ERS-Cache": "miss", **VARY})
 

@@ -69,6 +69,8 @@ def estimate_document(
     ``apply_verification`` takes out of the document again."""
     t0 = time.perf_counter()
     est = precomputed if precomputed is not None else estimator.estimate(scene, grid)
+    if not (np.isfinite(est.ers).all() and np.isfinite(est.std).all()):
+        raise ValueError("the estimate holds a non-finite value: the model or scene is broken")
     allowed = allowed_cells(scene, (grid or scene.grid).points())
     cands = recommend(
         est.x,
