@@ -6,12 +6,13 @@
 1. Starts ``ers serve`` (``python -m service.cli``, 1 worker, its own Redis) on a free
    loopback port with a temporary ``ERS_DATA_DIR`` and a generated admin token; with an
    empty store ``serve`` first trains a model from the committed datasets (~20 s).
-2. Steady load: ``--clients`` concurrent clients (httpx.AsyncClient, keep-alive) post
+2. Steady load: ``--clients`` concurrent clients (connecting over the first second) (httpx.AsyncClient, keep-alive) post
    ``/v1/estimate`` (a 20 x 20 grid) for ``--duration-s``: throughput, p50 / p99 / max
    latency, errors (any non-200 or transport error).
 3. The same load while a retrain runs on the worker (``POST /v1/admin/retrain``,
    activation always) and then an admin activation switches models back: the phase lasts
-   ``--duration-s`` or until both happened (at most 5 x ``--duration-s``). Target: zero
+   ``--duration-s`` or until both happened (at most ``--retrain-timeout-s``, 20 min:
+   the workers run at nice 10, so under full load a retrain gets little CPU). Target: zero
    errors, and the responses name the old, then the new, then the old model again.
 
 Everything is bounded in time and stopped at the end (SIGTERM, then SIGKILL).
@@ -51,6 +52,7 @@ REPO = Path(__file__).resolve().parent.parent
 SCENE: dict[str, Any] = EXAMPLE_SCENE
 READY_TIMEOUT_S = 300.0  # s, first-model training included
 REQUEST_TIMEOUT_S = 30.0  # s, per request
+RAMP_S = 1.0  # s, over which the clients open their connections
 
 
 @dataclass
@@ -153,11 +155,21 @@ def model_version(body: bytes) -> str:
 
 
 async def client_loop(
-    url: str, requests: list[bytes], offset: int, stop_at: list[float], tally: Tally
+    url: str,
+    requests: list[bytes],
+    offset: int,
+    stop_at: list[float],
+    tally: Tally,
+    start_delay_s: float = 0.0,
 ) -> None:
     host, port = url.removeprefix("http://").split(":")
     client = RawClient(host, int(port))
     k = offset
+    # Clients connect one after another over RAMP_S, as a fleet does, not in one burst:
+    # in a burst, whichever API process wakes first accepts nearly every connection
+    # (uvloop accepts until the backlog is empty) and keep-alive connections never move,
+    # so one process would serve most clients while the other idles.
+    await asyncio.sleep(start_delay_s)
     try:
         while time.monotonic() < stop_at[0]:
             raw = requests[k % len(requests)]
@@ -178,12 +190,16 @@ async def client_loop(
         client.close()
 
 
-async def admin_actions(url: str, token: str, stop_at: list[float], duration_s: float) -> None:
+async def admin_actions(
+    url: str, token: str, stop_at: list[float], duration_s: float, retrain_timeout_s: float
+) -> None:
     """Retrain, wait for it, then activate the previous version; extend the phase until
-    both happened (bounded)."""
+    both happened (at most ``retrain_timeout_s``: the workers run at nice 10 for their
+    whole session, so under this load a retrain gets a small share of the CPU and takes
+    several times its 2 minutes on an idle machine)."""
     headers = {"X-Admin-Token": token}
     phase_end = stop_at[0]
-    hard_stop = time.monotonic() + 5 * duration_s
+    hard_stop = time.monotonic() + max(duration_s, retrain_timeout_s)
     async with httpx.AsyncClient(timeout=REQUEST_TIMEOUT_S) as admin:
         before = (await admin.get(f"{url}/v1/models/active")).json()["version"]
         r = await admin.post(
@@ -209,15 +225,23 @@ async def admin_actions(url: str, token: str, stop_at: list[float], duration_s: 
 
 
 async def load_phase(
-    url: str, clients: int, duration_s: float, token: str | None, requests: list[bytes]
+    url: str,
+    clients: int,
+    duration_s: float,
+    token: str | None,
+    requests: list[bytes],
+    retrain_timeout_s: float = 0.0,
 ) -> Tally:
     tally = Tally()
     stop_at = [time.monotonic() + duration_s]  # a list: admin_actions may move it
     t0 = time.monotonic()
     step = max(1, len(requests) // clients)
-    tasks = [client_loop(url, requests, i * step, stop_at, tally) for i in range(clients)]
+    tasks = [
+        client_loop(url, requests, i * step, stop_at, tally, RAMP_S * i / clients)
+        for i in range(clients)
+    ]
     if token is not None:
-        tasks.append(admin_actions(url, token, stop_at, duration_s))
+        tasks.append(admin_actions(url, token, stop_at, duration_s, retrain_timeout_s))
     await asyncio.gather(*tasks)
     tally.report(
         "estimate load" + (" during retrain + activation" if token else ""),
@@ -251,6 +275,12 @@ def wait_ready(url: str, proc: subprocess.Popen[bytes]) -> None:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--duration-s", type=float, default=60.0)
+    parser.add_argument(
+        "--retrain-timeout-s",
+        type=float,
+        default=1200.0,
+        help="longest wait for the retrain under load (s)",
+    )
     parser.add_argument("--clients", type=int, default=50)
     parser.add_argument("--data-dir", type=Path, default=None, help="default: a temp dir")
     parser.add_argument(
@@ -296,7 +326,9 @@ def main() -> int:
             f"{args.duration_s:.0f} s per phase"
         )
         steady = asyncio.run(load_phase(url, args.clients, args.duration_s, None, requests))
-        during = asyncio.run(load_phase(url, args.clients, args.duration_s, token, requests))
+        during = asyncio.run(
+            load_phase(url, args.clients, args.duration_s, token, requests, args.retrain_timeout_s)
+        )
         if steady.latencies_s and during.latencies_s:
             p99 = [
                 statistics.quantiles(t.latencies_s, n=100, method="inclusive")[98]
