@@ -1,13 +1,13 @@
 """Load benchmark of the service over loopback (run by hand; prints figures, no test).
 
     .venv/bin/python bench/load.py [--duration-s 60] [--clients 50] [--data-dir DIR]
-                                   [--api-processes N] [--scenes N]
+                                   [--api-processes N] [--scenes N] [--retrain-timeout-s S]
 
 1. Starts ``ers serve`` (``python -m service.cli``, 1 worker, its own Redis) on a free
    loopback port with a temporary ``ERS_DATA_DIR`` and a generated admin token; with an
    empty store ``serve`` first trains a model from the committed datasets (~20 s).
-2. Steady load: ``--clients`` concurrent clients (connecting over the first second) (httpx.AsyncClient, keep-alive) post
-   ``/v1/estimate`` (a 20 x 20 grid) for ``--duration-s``: throughput, p50 / p99 / max
+2. Steady load: ``--clients`` concurrent clients (``RawClient``, keep-alive, connecting
+   over the first second) post ``/v1/estimate`` (a 20 x 20 grid) for ``--duration-s``: throughput, p50 / p99 / max
    latency, errors (any non-200 or transport error).
 3. The same load while a retrain runs on the worker (``POST /v1/admin/retrain``,
    activation always) and then an admin activation switches models back: the phase lasts
