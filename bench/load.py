@@ -7,8 +7,8 @@
    loopback port with a temporary ``ERS_DATA_DIR`` and a generated admin token; with an
    empty store ``serve`` first trains a model from the committed datasets (~20 s).
 2. Steady load: ``--clients`` concurrent clients (``RawClient``, keep-alive, connecting
-   over the first second) post ``/v1/estimate`` (a 20 x 20 grid) for ``--duration-s``: throughput, p50 / p99 / max
-   latency, errors (any non-200 or transport error).
+   over the first second) post ``/v1/estimate`` (a 20 x 20 grid) for ``--duration-s``:
+   throughput, p50 / p99 / max latency, errors (any non-200 or transport error).
 3. The same load while a retrain runs on the worker (``POST /v1/admin/retrain``,
    activation always) and then an admin activation switches models back: the phase lasts
    ``--duration-s`` or until both happened (at most ``--retrain-timeout-s``, 20 min:
