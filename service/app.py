@@ -95,13 +95,17 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             settings.estimate_cache_mib * 1024 * 1024,
             size=lambda e: int(e.ers.nbytes + e.std.nbytes) + 256,
         ),
-        verifier=Verifier(settings.verify_processes, settings.verify_timeout_s),
+        verifier=Verifier(
+            settings.verify_processes, settings.verify_timeout_s, warm=settings.verify_warm
+        ),
         cursors=CursorCodec(settings.data_dir / "cursor.key"),
     )
 
     @asynccontextmanager
     async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
         state.models.refresh(force=True)
+        if settings.verify_warm:
+            state.verifier.start()
         if state.models.loaded is None:
             logger.warning(
                 "no model loaded at start-up (%s); estimates answer 503 until one is activated",

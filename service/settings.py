@@ -61,6 +61,10 @@ class Settings(CoreSettings):
     verify_processes, verify_timeout_s:
         Processes per API process that plan ``verify`` candidates exactly (0: off), and
         how long a request waits for them (s). See :mod:`service.verifier`.
+    verify_warm:
+        Start the verification processes with the API process and load the planner in
+        them at once (about 250 MB each), so the first verification is as fast as the
+        others; false: on the first verification.
     header_timeout_s, body_timeout_s:
         A request whose headers are not complete this long after its first byte (or
         after the connection opened), or whose body is not complete this long after its
@@ -117,6 +121,7 @@ class Settings(CoreSettings):
     max_queued_cells: Annotated[int, Field(ge=1, le=100_000_000)] = 200_000
     verify_processes: Annotated[int, Field(ge=0, le=16)] = 2
     verify_timeout_s: Annotated[float, Field(ge=1.0, le=600.0)] = 30.0
+    verify_warm: bool = True
     estimate_cache_entries: Annotated[int, Field(ge=0, le=100_000)] = 256
     estimate_cache_mib: Annotated[int, Field(ge=1, le=4096)] = 64
 

@@ -4,9 +4,12 @@ Why here and not on the RQ workers: a verification is short (about a second for 
 cells) and someone waits for it, while the workers' queue may hold minutes of labelling;
 a queue round trip would put it behind that. The pool's process runs at nice 5, above
 the labelling workers (nice 10) and below the API's own threads, so plain estimates keep
-their latency while verifications run. It is spawned on the first verification (it
-loads PyBullet and OMPL; the API process itself never does), two per API process by
-default (``ERS_VERIFY_PROCESSES``): one request's cells are split over them.
+their latency while verifications run. It is started with the API process and
+warms itself up in the background (``ERS_VERIFY_WARM``, default on: PyBullet, OMPL and
+the capability cache loaded, one cell planned; the API process itself never loads them),
+two per API process by default (``ERS_VERIFY_PROCESSES``): one request's cells are split
+over them. Started lazily instead, the first verification of each API process spent
+about 2 s of both cores loading, and plain estimates waited behind it.
 """
 
 from __future__ import annotations
@@ -30,11 +33,38 @@ VERIFY_NICE = 5
 _labeller: Any = None
 
 
-def _init(parent_pid: int) -> None:  # pragma: no cover - runs in the pool's process
+def _init(parent_pid: int, warm: bool) -> None:  # pragma: no cover - in the pool's process
     from ers.proc import exit_when_orphaned
 
     os.nice(VERIFY_NICE)
     exit_when_orphaned(parent_pid)  # an API process killed outright leaves no planner behind
+    if warm:
+        _warm_up()
+
+
+def _warm_up() -> None:  # pragma: no cover - runs in the pool's process
+    """Plan one cell of the example scene: PyBullet, OMPL, the capability cache and the
+    compiled kernels are loaded before the first request needs them (about 2 s of CPU
+    at nice 5, which a first verification would otherwise spend, on both cores, while
+    the API's plain estimates wait)."""
+    global _labeller
+    from ers.exact import ExactLabeller
+    from ers.scene import EXAMPLE_SCENE
+    from ers.scene.model import parse_scene
+
+    t0 = time.perf_counter()
+    try:
+        _labeller = ExactLabeller(processes=1)
+        scene = parse_scene(EXAMPLE_SCENE)
+        cells = [(j, i) for j in range(scene.grid.ny) for i in range(scene.grid.nx)]
+        bound = _labeller.bound(scene.target, scene.base_z, scene.grid, cells)
+        best = max(cells, key=lambda c: bin(int(bound[c])).count("1"))
+        _labeller.verify(scene, [best])
+    except Exception:  # noqa: BLE001 - a failed warm-up leaves the lazy path to try again
+        logger.exception("verification warm-up failed; the first verification will load")
+        _labeller = None
+        return
+    logger.info("verification process %d warm in %.1f s", os.getpid(), time.perf_counter() - t0)
 
 
 def _verify(scene_json: str, cells: list[tuple[int, int]], with_paths: bool) -> Any:
@@ -50,9 +80,10 @@ def _verify(scene_json: str, cells: list[tuple[int, int]], with_paths: bool) -> 
 class Verifier:
     """Callable ``(scene, cells, with_paths) -> (entries, normaliser)`` over the pool."""
 
-    def __init__(self, processes: int, timeout_s: float) -> None:
+    def __init__(self, processes: int, timeout_s: float, *, warm: bool = False) -> None:
         self.processes = processes
         self.timeout_s = timeout_s
+        self.warm = warm
         self._pool: ProcessPoolExecutor | None = None
         self._lock = threading.Lock()
 
@@ -65,9 +96,19 @@ class Verifier:
                     max_workers=self.processes,
                     mp_context=mp.get_context("spawn"),
                     initializer=_init,
-                    initargs=(os.getpid(),),
+                    initargs=(os.getpid(), self.warm),
                 )
             return self._pool
+
+    def start(self) -> None:
+        """Start every process of the pool now, each warming itself up in the background
+        (``warm``), rather than on the first verification. Returns at once."""
+        if self.processes == 0:
+            return
+        pool = self._get_pool()
+        # a pool starts a process per submission that finds none idle, up to its size
+        for _ in range(self.processes):
+            pool.submit(os.getpid)
 
     def __call__(
         self, scene: Scene, cells: list[tuple[int, int]], with_paths: bool

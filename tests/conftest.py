@@ -4,12 +4,19 @@ from __future__ import annotations
 
 import copy
 import json
+import os
 from pathlib import Path
 from typing import Any
 
 import pytest
 
 from ers.scene import Scene, parse_scene
+
+# Services the tests start (in this process or as ers serve) start their verification
+# processes on the first verification, not at once: most never verify, and two planner
+# processes per API process would make the suite slower. test_verify.py checks the warm
+# start itself.
+os.environ.setdefault("ERS_VERIFY_WARM", "0")
 
 #: The issue's example scene, as parsed JSON.
 EXAMPLE_SCENE: dict[str, Any] = {

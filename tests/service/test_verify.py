@@ -124,3 +124,31 @@ def test_wheelchair_constraints_over_http(api: TestClient) -> None:
     assert near["best"] is not None and near["best"]["x"] <= 0 and near["best"]["y"] <= 0
     png = api.post("/v1/estimate/png", json={**body, "keep_out": [region]})
     assert png.status_code == 200 and png.content[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def _labeller_loaded() -> bool:
+    from service import verifier
+
+    return verifier._labeller is not None
+
+
+def test_a_warm_pool_has_loaded_the_planner_before_the_first_verification(
+    example_scene: Scene,
+) -> None:
+    """ers serve starts its verification processes with the API process, and each loads
+    the planner in its initializer: the first task a process runs finds it loaded."""
+    from service.verifier import Verifier
+
+    warm = Verifier(1, 60.0, warm=True)
+    cold = Verifier(1, 60.0, warm=False)
+    try:
+        warm.start()
+        assert warm._pool is not None and warm._pool.submit(_labeller_loaded).result(120)
+        cold.start()
+        assert cold._pool is not None and not cold._pool.submit(_labeller_loaded).result(120)
+        # and the warm process answers like any other
+        entries, normaliser = warm(example_scene, [(10, 10)], False)
+        assert normaliser > 0 and entries[0]["row"] == 10 and entries[0]["col"] == 10
+    finally:
+        warm.close()
+        cold.close()
