@@ -7,7 +7,9 @@
    20 x 20 and 100 x 100 grids, JSON and PNG, each computed (a new scene every request),
    moving (the same scene, a new current_position: the grid is reused) and repeated (the
    response cache); p50 / p99 / max over ``--requests`` after a warm-up. Targets: 20 x 20
-   JSON p50 <= 10 ms and p99 <= 30 ms; 100 x 100 JSON p50 <= 150 ms.
+   JSON p50 <= 10 ms and p99 <= 30 ms; 100 x 100 JSON p50 <= 150 ms. Then 20 x 20 JSON
+   computed from a raw socket client (no httpx): the service's own latency (issue 9's
+   single-client target, p50 <= 5 ms).
 2. Wall time of labelling one default 20 x 20 scene through the queue with 1 and with 2
    workers, and their ratio (target <= 0.6). Needs its own servers (not with --url).
 
@@ -150,6 +152,54 @@ def bench_estimate(url: str, n_requests: int) -> None:
                     )
 
 
+def bench_raw_client(url: str, n_requests: int) -> None:
+    """20 x 20 JSON computed, from a blocking socket that sends prepared bytes and reads
+    the status line, the headers and Content-Length bytes: what the service itself costs,
+    without httpx's own 1-2 ms a request (a controller in C++ or a lean client)."""
+    import json
+    import socket
+
+    host, port = url.removeprefix("http://").split(":")
+    sock = socket.create_connection((host, int(port)), timeout=60)
+    sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+    reader = sock.makefile("rb")
+    times: list[float] = []
+    server: list[float] = []
+    try:
+        for i in range(n_requests + 10):
+            obstacles = [dict(o) for o in SCENE["obstacles"]]
+            c = obstacles[0]["center"]
+            obstacles[0]["center"] = [c[0], c[1], c[2] + 1e-6 * (i + 1) + 0.5e-6]
+            body = json.dumps(dict(SCENE, grid={"nx": 20, "ny": 20}, obstacles=obstacles))
+            raw = (
+                f"POST /v1/estimate HTTP/1.1\r\nHost: {host}\r\n"
+                f"Content-Type: application/json\r\nContent-Length: {len(body)}\r\n\r\n"
+                f"{body}"
+            ).encode()
+            t0 = time.perf_counter()
+            sock.sendall(raw)
+            status = int(reader.readline()[9:12])
+            length = 0
+            while (line := reader.readline()) != b"\r\n":
+                if line.lower().startswith(b"content-length:"):
+                    length = int(line[15:])
+            data = reader.read(length)
+            dt = 1e3 * (time.perf_counter() - t0)
+            if status != 200:
+                raise SystemExit(f"HTTP {status}: {data[:200]!r}")
+            if i >= 10:
+                times.append(dt)
+                server.append(float(json.loads(data)["elapsed_ms"]))
+    finally:
+        reader.close()
+        sock.close()
+    print(
+        f"  20 x 20 json, computed, raw socket client: p50 {_pct(times, 0.5):.1f} ms, "
+        f"p99 {_pct(times, 0.99):.1f} ms, max {max(times):.1f} ms, server "
+        f"{statistics.median(server):.1f} ms (target p50 <= 5 ms)"
+    )
+
+
 def label_once(url: str) -> float:
     with httpx.Client(base_url=url, timeout=60) as client:
         t0 = time.perf_counter()
@@ -190,9 +240,11 @@ def main() -> int:
         if not args.skip_estimate:
             if args.url:
                 bench_estimate(args.url, args.requests)
+                bench_raw_client(args.url, args.requests)
             else:
                 with serve(data_dir, 0) as url:
                     bench_estimate(url, args.requests)
+                    bench_raw_client(url, args.requests)
         if not args.skip_label:
             if args.url:
                 print("\nlabelling: skipped with --url (it starts servers with 1 and 2 workers)")

@@ -2,13 +2,14 @@
 
     .venv/bin/python bench/load.py [--duration-s 60] [--clients 50] [--data-dir DIR]
                                    [--api-processes N] [--scenes N] [--retrain-timeout-s S]
+                                   [--steady-only]
 
 1. Starts ``ers serve`` (``python -m service.cli``, 1 worker, its own Redis) on a free
    loopback port with a temporary ``ERS_DATA_DIR`` and a generated admin token; with an
    empty store ``serve`` first trains a model from the committed datasets (~20 s).
-2. Steady load: ``--clients`` concurrent clients (``RawClient``, keep-alive, connecting
-   over the first second) post ``/v1/estimate`` (a 20 x 20 grid) for ``--duration-s``:
-   throughput, p50 / p99 / max latency, errors (any non-200 or transport error).
+2. Steady load: ``--clients`` concurrent clients (``RawClient``, keep-alive) post
+   ``/v1/estimate`` (a 20 x 20 grid) for ``--duration-s``: throughput, p50 / p99 / max
+   latency and when the slowest requests were sent, errors (non-200 or transport).
 3. The same load while a retrain runs on the worker (``POST /v1/admin/retrain``,
    activation always) and then an admin activation switches models back: the phase lasts
    ``--duration-s`` or until both happened (at most ``--retrain-timeout-s``, 20 min:
@@ -52,7 +53,6 @@ REPO = Path(__file__).resolve().parent.parent
 SCENE: dict[str, Any] = EXAMPLE_SCENE
 READY_TIMEOUT_S = 300.0  # s, first-model training included
 REQUEST_TIMEOUT_S = 30.0  # s, per request
-RAMP_S = 1.0  # s, over which the clients open their connections
 
 
 @dataclass
@@ -60,6 +60,8 @@ class Tally:
     latencies_s: list[float] = field(default_factory=list)
     errors: Counter[str] = field(default_factory=Counter)
     versions: list[str] = field(default_factory=list)  # model version per response, in order
+    sent_at: list[float] = field(default_factory=list)  # monotonic s, per latency
+    started_at: float = field(default_factory=time.monotonic)
 
     def report(self, title: str, wall_s: float) -> None:
         lat = sorted(self.latencies_s)
@@ -74,6 +76,13 @@ class Tally:
                 f"  latency p50 {p[49] * 1e3:.1f} ms, p99 {p[98] * 1e3:.1f} ms, "
                 f"max {lat[-1] * 1e3:.1f} ms"
             )
+            slow = sorted(range(n), key=self.latencies_s.__getitem__)[-3:][::-1]
+            when = ", ".join(
+                f"{self.latencies_s[i] * 1e3:.0f} ms sent at "
+                f"+{self.sent_at[i] - self.started_at:.1f} s"
+                for i in slow
+            )
+            print(f"  slowest: {when}")
         if self.errors:
             print(f"  error kinds: {dict(self.errors)}")
         runs: list[str] = []
@@ -160,20 +169,15 @@ async def client_loop(
     offset: int,
     stop_at: list[float],
     tally: Tally,
-    start_delay_s: float = 0.0,
 ) -> None:
     host, port = url.removeprefix("http://").split(":")
     client = RawClient(host, int(port))
     k = offset
-    # Clients connect one after another over RAMP_S, as a fleet does, not in one burst:
-    # in a burst, whichever API process wakes first accepts nearly every connection
-    # (uvloop accepts until the backlog is empty) and keep-alive connections never move,
-    # so one process would serve most clients while the other idles.
-    await asyncio.sleep(start_delay_s)
     try:
         while time.monotonic() < stop_at[0]:
             raw = requests[k % len(requests)]
             k += 1
+            sent = time.monotonic()
             t0 = time.perf_counter()
             try:
                 status, body = await client.request(raw)
@@ -183,6 +187,7 @@ async def client_loop(
             dt = time.perf_counter() - t0
             if status == 200:
                 tally.latencies_s.append(dt)
+                tally.sent_at.append(sent)
                 tally.versions.append(model_version(body))
             else:
                 tally.errors[f"HTTP {status}"] += 1
@@ -236,10 +241,7 @@ async def load_phase(
     stop_at = [time.monotonic() + duration_s]  # a list: admin_actions may move it
     t0 = time.monotonic()
     step = max(1, len(requests) // clients)
-    tasks = [
-        client_loop(url, requests, i * step, stop_at, tally, RAMP_S * i / clients)
-        for i in range(clients)
-    ]
+    tasks = [client_loop(url, requests, i * step, stop_at, tally) for i in range(clients)]
     if token is not None:
         tasks.append(admin_actions(url, token, stop_at, duration_s, retrain_timeout_s))
     await asyncio.gather(*tasks)
@@ -294,6 +296,9 @@ def main() -> int:
         "from the service's response cache after the first request; more than the cache "
         "holds, e.g. 2000: every request is computed)",
     )
+    parser.add_argument(
+        "--steady-only", action="store_true", help="skip the retrain + activation phase"
+    )
     args = parser.parse_args()
     tmp = None if args.data_dir else Path(tempfile.mkdtemp(prefix="ers-load-"))
     data = args.data_dir or (tmp / "data")  # type: ignore[operator]
@@ -326,6 +331,8 @@ def main() -> int:
             f"{args.duration_s:.0f} s per phase"
         )
         steady = asyncio.run(load_phase(url, args.clients, args.duration_s, None, requests))
+        if args.steady_only:
+            return 0
         during = asyncio.run(
             load_phase(url, args.clients, args.duration_s, token, requests, args.retrain_timeout_s)
         )

@@ -725,6 +725,9 @@ def readyz(state: StateDep, response: Response) -> Health:
             checks["redis"] = "ok"
         except RedisError as exc:
             checks["redis"] = f"unreachable: {type(exc).__name__}: {exc}"
+    verify = state.verifier.readiness()
+    if verify is not None:
+        checks["verify"] = verify
     ready = all(v.startswith("ok") for v in checks.values())
     if not ready:
         response.status_code = status.HTTP_503_SERVICE_UNAVAILABLE

@@ -29,6 +29,8 @@ logger = logging.getLogger("ers.service")
 
 #: CPU priority of the verification processes.
 VERIFY_NICE = 5
+#: Longest time /readyz waits for the verification processes' warm-up (s).
+WARM_READY_CAP_S = 120.0
 
 _labeller: Any = None
 
@@ -84,6 +86,8 @@ class Verifier:
         self.processes = processes
         self.timeout_s = timeout_s
         self.warm = warm
+        self._started: list[Any] = []  # futures of start(): done once each process is up
+        self._started_at: float | None = None
         self._pool: ProcessPoolExecutor | None = None
         self._lock = threading.Lock()
 
@@ -106,9 +110,26 @@ class Verifier:
         if self.processes == 0:
             return
         pool = self._get_pool()
-        # a pool starts a process per submission that finds none idle, up to its size
-        for _ in range(self.processes):
-            pool.submit(os.getpid)
+        self._started_at = time.monotonic()
+        # a pool starts a process per submission that finds none idle, up to its size;
+        # each runs its initializer (the warm-up) before its first task
+        self._started = [pool.submit(os.getpid) for _ in range(self.processes)]
+
+    def readiness(self) -> str | None:
+        """None when nothing was started; else "ok ..." once every process started by
+        :meth:`start` is up (warm), or after ``WARM_READY_CAP_S`` whatever happened, and
+        "warming up ..." before: ``/readyz`` says not ready meanwhile, so that traffic
+        comes after the warm-up's CPU burst, not during it."""
+        if self._started_at is None:
+            return None
+        done = sum(f.done() for f in self._started)
+        if done == len(self._started):
+            return f"ok ({done} verification process(es) warm)"
+        waited = time.monotonic() - self._started_at
+        if waited > WARM_READY_CAP_S:
+            n = len(self._started)
+            return f"ok ({done} of {n} verification processes warm after {waited:.0f} s)"
+        return f"warming up ({done} of {len(self._started)} verification processes ready)"
 
     def __call__(
         self, scene: Scene, cells: list[tuple[int, int]], with_paths: bool

@@ -142,8 +142,12 @@ def test_a_warm_pool_has_loaded_the_planner_before_the_first_verification(
     warm = Verifier(1, 60.0, warm=True)
     cold = Verifier(1, 60.0, warm=False)
     try:
+        assert warm.readiness() is None  # nothing started: /readyz leaves it out
         warm.start()
+        # a spawned process takes far longer than this line to import the planner
+        assert str(warm.readiness()).startswith("warming up (0 of 1")
         assert warm._pool is not None and warm._pool.submit(_labeller_loaded).result(120)
+        assert str(warm.readiness()).startswith("ok (1 verification process(es) warm)")
         cold.start()
         assert cold._pool is not None and not cold._pool.submit(_labeller_loaded).result(120)
         # and the warm process answers like any other
