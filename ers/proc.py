@@ -48,24 +48,3 @@ def exit_when_orphaned(parent_pid: int, interval_s: float = 1.0) -> None:
                 os._exit(0)
 
     threading.Thread(target=watch, name="ers-orphan-watch", daemon=True).start()
-
-
-def lower_session_priority(nice: int) -> bool:
-    """Give this process's whole session the CPU weight of ``nice`` (Linux autogroups).
-
-    With autogroup scheduling (``/proc/sys/kernel/sched_autogroup_enabled`` = 1, the
-    default of many kernels, this machine's too) the CPU is shared between sessions first,
-    and nice values only order the processes inside one: a labelling worker that runs in
-    its own session at nice 10 still gets as much CPU as the whole API (measured: during a
-    retrain the API's throughput halved). Writing the value to ``/proc/self/autogroup``
-    weights the session itself. Only for a session leader (a process started with
-    ``start_new_session``), so that a worker run from a terminal never lowers the
-    terminal's other programs. False where it does not apply or is not allowed."""
-    if not sys.platform.startswith("linux") or os.getsid(0) != os.getpid():
-        return False
-    try:
-        with open("/proc/self/autogroup", "w") as f:
-            f.write(str(int(nice)))
-    except OSError:
-        return False
-    return True

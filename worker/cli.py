@@ -27,7 +27,7 @@ from collections.abc import Sequence
 from multiprocessing.process import BaseProcess
 from types import FrameType
 
-from ers.proc import die_with_parent, lower_session_priority
+from ers.proc import die_with_parent
 from service.settings import QUEUE_NAME_RE, Settings
 from worker import ALL_QUEUES, DEFAULT_QUEUES
 
@@ -240,8 +240,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     os.umask(0o077)  # labels and models written by jobs: this user's alone (0600 / 0700)
     if args.nice:
         os.nice(args.nice)  # inherited by every worker, job and labelling process
-        # ... and, in a session of its own (ers serve starts it so), the session's weight
-        lower_session_priority(args.nice)
     from redis import Redis
     from redis.exceptions import RedisError
 
