@@ -12,8 +12,7 @@
    latency and when the slowest requests were sent, errors (non-200 or transport).
 3. The same load while a retrain runs on the worker (``POST /v1/admin/retrain``,
    activation always) and then an admin activation switches models back: the phase lasts
-   ``--duration-s`` or until both happened (at most ``--retrain-timeout-s``, 20 min:
-   the workers run at nice 10, so under full load a retrain gets little CPU). Target: zero
+   ``--duration-s`` or until both happened (at most ``--retrain-timeout-s``, 20 min). Target: zero
    errors, and the responses name the old, then the new, then the old model again.
 
 Everything is bounded in time and stopped at the end (SIGTERM, then SIGKILL).
@@ -199,9 +198,7 @@ async def admin_actions(
     url: str, token: str, stop_at: list[float], duration_s: float, retrain_timeout_s: float
 ) -> None:
     """Retrain, wait for it, then activate the previous version; extend the phase until
-    both happened (at most ``retrain_timeout_s``: the workers run at nice 10 for their
-    whole session, so under this load a retrain gets a small share of the CPU and takes
-    several times its 2 minutes on an idle machine)."""
+    both happened (at most ``retrain_timeout_s``)."""
     headers = {"X-Admin-Token": token}
     phase_end = stop_at[0]
     hard_stop = time.monotonic() + max(duration_s, retrain_timeout_s)
