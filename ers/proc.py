@@ -1,4 +1,5 @@
-"""Process lifetime helpers (Linux): children that do not outlive their parent."""
+"""Process helpers (Linux): children that do not outlive their parent, and long work
+in a session of its own that yields the CPU to the rest."""
 
 from __future__ import annotations
 
@@ -6,6 +7,10 @@ import ctypes
 import os
 import signal
 import sys
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+T = TypeVar("T")
 
 _PR_SET_PDEATHSIG = 1
 
@@ -48,3 +53,73 @@ def exit_when_orphaned(parent_pid: int, interval_s: float = 1.0) -> None:
                 os._exit(0)
 
     threading.Thread(target=watch, name="ers-orphan-watch", daemon=True).start()
+
+
+def call_in_background_session(fn: Callable[[], T], nice: int = 10) -> T:
+    """Return ``fn()``, computed in a forked child that leads a session of its own whose
+    CPU weight is that of ``nice`` (Linux), for long CPU-bound work that must not slow
+    the processes people wait for (a retrain while the API serves).
+
+    Why a session: with autogroup scheduling (``/proc/sys/kernel/sched_autogroup_enabled``
+    = 1, the default of many kernels and this machine's) the CPU is shared between
+    sessions first and nice values only order the processes inside one, so a job at
+    nice 10 still gets as much CPU as the whole API. Writing ``nice`` to
+    ``/proc/self/autogroup`` weights the child's new session alone; the rest of the
+    caller's session (other labelling processes) keeps its share. Without autogroups the
+    child simply runs at nice ``nice``.
+
+    The child exits soon after the caller is gone (``kill -9`` of a work-horse); an
+    exception in it is raised here again (as :class:`RuntimeError` if it cannot be
+    pickled), and a child that dies without an answer raises :class:`ChildDied`."""
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("fork")
+    receiver, sender = ctx.Pipe(duplex=False)
+    parent = os.getpid()
+
+    def child() -> None:  # pragma: no cover - runs in the forked child
+        receiver.close()
+        os.setsid()
+        if sys.platform.startswith("linux"):
+            try:
+                with open("/proc/self/autogroup", "w") as f:
+                    f.write(str(int(nice)))
+            except OSError:
+                pass
+        current = os.getpriority(os.PRIO_PROCESS, 0)
+        if current < nice:
+            os.nice(nice - current)
+        exit_when_orphaned(parent)
+        try:
+            answer: tuple[str, Any] = ("ok", fn())
+        except BaseException as exc:  # noqa: BLE001 - everything goes back to the caller
+            answer = ("error", exc)
+        try:
+            sender.send(answer)
+        except Exception:  # noqa: BLE001 - an unpicklable result or exception
+            sender.send(("error", RuntimeError(repr(answer[1]))))
+        sender.close()
+
+    process = ctx.Process(target=child, name="ers-background", daemon=False)
+    process.start()
+    sender.close()
+    try:
+        try:
+            status, value = receiver.recv()
+        except EOFError:
+            process.join(5)
+            raise ChildDied(
+                f"the background process died without an answer (exit code {process.exitcode})"
+            ) from None
+        if status == "error":
+            raise value
+        return value  # type: ignore[no-any-return]
+    finally:
+        receiver.close()
+        if process.is_alive():  # the caller was interrupted (a job timeout): no orphan
+            process.kill()
+        process.join(5)
+
+
+class ChildDied(RuntimeError):
+    """A background process ended without sending its answer."""

@@ -37,7 +37,8 @@ from rq.serializers import JSONSerializer
 
 from ers.errors import ErsError
 from ers.exact import ExactLabeller, PartialLabel, PlannerConfig, merge_partials
-from ers.learn.training import train_and_publish
+from ers.learn.training import TrainResult, train_and_publish
+from ers.proc import call_in_background_session
 from ers.scene import parse_scene
 from model_store import ModelStore
 from model_store.labels import LabelStore
@@ -60,8 +61,12 @@ TEST_PAUSED_KEY = "ers:test:paused"
 TEST_FAIL_ENV = "ERS_TEST_FAIL_CHUNK"
 
 
+#: CPU weight (a nice value, given to the retrain's own session) of a model's training.
+RETRAIN_NICE = 10
+
 #: Seconds a retrain job sleeps right after publishing its version (before activating it),
-#: so that a test can kill it there; it first RPUSHes its pid onto the key below.
+#: so that a test can kill it there; it first RPUSHes its work-horse's pid onto the key below
+#: (the training runs in a child of the horse, which exits when the horse is gone).
 TEST_RETRAIN_PAUSE_ENV = "ERS_TEST_RETRAIN_PAUSE_S"
 TEST_RETRAIN_PAUSED_KEY = "ers:test:retrain-paused"
 
@@ -210,6 +215,7 @@ def retrain(
     publish a new version and activate it per ``activation`` (default: if not worse).
     A store-queue job: the data dir and datasets are this worker's own settings."""
     job = get_current_job()
+    horse = os.getpid()  # the test hook names the work-horse, which RQ knows and kills
 
     def progress(message: str) -> None:
         logger.info("retrain: %s", message)
@@ -218,7 +224,7 @@ def retrain(
             job.save_meta()  # type: ignore[no-untyped-call]
             pause_s = float(os.environ.get(TEST_RETRAIN_PAUSE_ENV) or 0)
             if pause_s > 0 and message.startswith("published"):
-                job.connection.rpush(TEST_RETRAIN_PAUSED_KEY, str(os.getpid()))
+                job.connection.rpush(TEST_RETRAIN_PAUSED_KEY, str(horse))
                 time.sleep(pause_s)
 
     settings = store_settings()
@@ -232,19 +238,25 @@ def retrain(
             "no training data: neither <datasets>/train (ERS_DATASETS_DIR) nor any "
             "labelled scene in the labels store"
         )
-    result = train_and_publish(
-        ModelStore(root / "models"),
-        train_dirs,
-        eval_dir,
-        datasets_root=datasets,
-        n_estimators=n_estimators,
-        activation=activation,
-        extra_labels=extra,
-        progress=progress,
-        # the manifest names the job that made it: if this process dies after the
-        # publish, the service still reports the job's true outcome from the store
-        extra_fields={"retrain_job": job.id} if job is not None else None,
-    )
+    def run() -> TrainResult:
+        return train_and_publish(
+            ModelStore(root / "models"),
+            train_dirs,
+            eval_dir,
+            datasets_root=datasets,
+            n_estimators=n_estimators,
+            activation=activation,
+            extra_labels=extra,
+            progress=progress,
+            # the manifest names the job that made it: if this process dies after the
+            # publish, the service still reports the job's true outcome from the store
+            extra_fields={"retrain_job": job.id} if job is not None else None,
+        )
+
+    # Trained in a session of its own whose CPU weight is nice 10's (Linux autogroups):
+    # the API's processes keep most of the CPU while a model trains beside them, and this
+    # worker's labelling processes keep their share, since only the retrain yields.
+    result = call_in_background_session(run, nice=RETRAIN_NICE)
     return {
         "version": result.manifest.version,
         "activated": result.activated,
