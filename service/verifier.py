@@ -1,15 +1,17 @@
 """Exact verification of estimate candidates, in a small process pool of the API process.
 
-Why here and not on the RQ workers: a verification is short (about a second for 5
-cells) and someone waits for it, while the workers' queue may hold minutes of labelling;
-a queue round trip would put it behind that. The pool's process runs at nice 5, above
-the labelling workers (nice 10) and below the API's own threads, so plain estimates keep
-their latency while verifications run. It is started with the API process and
-warms itself up in the background (``ERS_VERIFY_WARM``, default on: PyBullet, OMPL and
-the capability cache loaded, one cell planned; the API process itself never loads them),
-two per API process by default (``ERS_VERIFY_PROCESSES``): one request's cells are split
-over them. Started lazily instead, the first verification of each API process spent
-about 2 s of both cores loading, and plain estimates waited behind it.
+Why here and not on the RQ workers: a verification is short (about a second for 5 cells)
+and someone waits for it, while the workers' queue may hold minutes of labelling; a
+queue round trip would put it behind that. The pool's processes run at the idle
+scheduling class (``SCHED_IDLE``; nice 19 where there is none): they get the CPU the
+API's own threads leave, so plain estimates keep their latency while verifications run
+(at nice 5, their first setting, the plain p99 at 4 x 10 req/s doubled). It is started
+with the API process and warms itself up in the background (``ERS_VERIFY_WARM``, default
+on: PyBullet, OMPL and the capability cache loaded, one cell planned; the API process
+itself never loads them), two per API process by default (``ERS_VERIFY_PROCESSES``): one
+request's cells are split over them. Started lazily instead, the first verification of
+each API process spent about 2 s of both cores loading, and plain estimates waited
+behind it.
 """
 
 from __future__ import annotations
@@ -27,18 +29,30 @@ from service.errors import Unavailable
 
 logger = logging.getLogger("ers.service")
 
-#: CPU priority of the verification processes.
-VERIFY_NICE = 5
+#: CPU priority of the verification processes where the idle scheduling class is missing.
+VERIFY_NICE = 19
 #: Longest time /readyz waits for the verification processes' warm-up (s).
 WARM_READY_CAP_S = 120.0
 
 _labeller: Any = None
 
 
+def lower_priority() -> str:
+    """Put this process in the idle scheduling class, which runs only on CPU time no
+    normal process of its group wants (a burst of plain estimates preempts it at once);
+    at nice 19 where that class does not exist. Returns which one it got."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+    except (AttributeError, OSError):
+        os.nice(max(0, VERIFY_NICE - os.nice(0)))
+        return f"nice {os.nice(0)}"
+    return "idle"
+
+
 def _init(parent_pid: int, warm: bool) -> None:  # pragma: no cover - in the pool's process
     from ers.proc import exit_when_orphaned
 
-    os.nice(VERIFY_NICE)
+    lower_priority()
     exit_when_orphaned(parent_pid)  # an API process killed outright leaves no planner behind
     if warm:
         _warm_up()
@@ -47,8 +61,8 @@ def _init(parent_pid: int, warm: bool) -> None:  # pragma: no cover - in the poo
 def _warm_up() -> None:  # pragma: no cover - runs in the pool's process
     """Plan one cell of the example scene: PyBullet, OMPL, the capability cache and the
     compiled kernels are loaded before the first request needs them (about 2 s of CPU
-    at nice 5, which a first verification would otherwise spend, on both cores, while
-    the API's plain estimates wait)."""
+    at idle priority, which a first verification would otherwise spend, on both cores,
+    while the API's plain estimates wait)."""
     global _labeller
     from ers.exact import ExactLabeller
     from ers.scene import EXAMPLE_SCENE
