@@ -7,6 +7,10 @@ one, and the swap is one reference assignment: no request waits for a load. (The
 first model, with nothing to serve yet, is loaded in the calling thread.) A version that
 fails to load (IntegrityError, an old artifact format, ...) is logged and the old model
 keeps serving; the failed token is remembered, so it is not retried on every request.
+
+The last ``RECENT_MODELS`` models served stay loaded: activating one of them again (a
+rollback, or an activation undone) is the swap alone, with no load at all. A version's
+artifact never changes once published, and each was digest-checked when it was loaded.
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from collections import OrderedDict
 from dataclasses import dataclass
 
 from ers.errors import ErsError
@@ -26,6 +31,9 @@ from service.metrics import ServiceMetrics
 logger = logging.getLogger("ers.service")
 
 Token = tuple[str | None, float]
+
+#: Models kept loaded after serving, the current one included (about 20 MB each).
+RECENT_MODELS = 3
 
 
 @dataclass(frozen=True)
@@ -46,6 +54,7 @@ class ModelHolder:
         self._checked_at = float("-inf")  # monotonic s
         self._lock = threading.Lock()  # held while checking the token or loading
         self._loader: threading.Thread | None = None
+        self._recent: OrderedDict[str, LoadedModel] = OrderedDict()  # version -> model
         self.last_error: str | None = None
 
     @property
@@ -110,24 +119,33 @@ class ModelHolder:
 
     def _load(self, token: Token) -> None:
         t0 = time.perf_counter()
+        version = token[0]
+        kept = self._recent.get(version) if version is not None else None
+        if kept is not None:
+            self._serve(token, kept, "kept loaded since it last served", t0)
+            return
         try:
             estimator, manifest = load_active(self.store)
         except ErsError as exc:
-            self._fail(token, f"cannot load model version {token[0]}: {exc}")
+            self._fail(token, f"cannot load model version {version}: {exc}")
             return
         except Exception as exc:  # noqa: BLE001 - a bad artifact must not stop serving
-            self._fail(token, f"cannot load model version {token[0]}: {type(exc).__name__}")
+            self._fail(token, f"cannot load model version {version}: {type(exc).__name__}")
             return
-        self._model = LoadedModel(estimator, manifest)
+        self._serve(token, LoadedModel(estimator, manifest), "loaded", t0)
+
+    def _serve(self, token: Token, model: LoadedModel, how: str, t0: float) -> None:
+        version = model.manifest.version
+        self._recent[version] = model
+        self._recent.move_to_end(version)
+        while len(self._recent) > RECENT_MODELS:
+            self._recent.popitem(last=False)
+        self._model = model  # the swap: one reference assignment
         self._token = token
         self.last_error = None
         if self.metrics:
             self.metrics.model_reloads.labels("ok").inc()
-        logger.info(
-            "serving model version %s (loaded in %.2f s)",
-            manifest.version,
-            time.perf_counter() - t0,
-        )
+        logger.info("serving model version %s (%s, %.2f s)", version, how, time.perf_counter() - t0)
 
     def _fail(self, token: Token | None, message: str) -> None:
         if token is not None:

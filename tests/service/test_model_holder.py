@@ -62,3 +62,34 @@ def test_a_model_that_fails_to_load_leaves_the_old_one_serving(store: ModelStore
     assert holder.wait_loaded(30.0)
     assert holder.current().manifest.version == first
     assert holder.last_error is not None and "ers models migrate" in holder.last_error
+
+
+def test_switching_back_to_a_recent_model_reuses_it_without_loading(
+    store: ModelStore, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    holder = ModelHolder(store, check_interval_s=0.0)
+    holder.refresh(force=True)
+    first = holder.current()
+    second_version = next(
+        m.version for m in store.list_versions() if m.version != first.manifest.version
+    )
+    store.activate(second_version)
+    holder.refresh(force=True)
+    second = holder.current()
+    assert second.manifest.version == second_version
+
+    loads: list[bytes] = []
+    real = ErsEstimator.from_verified_bytes
+
+    def counting_load(data: bytes) -> Any:
+        loads.append(data)
+        return real(data)
+
+    monkeypatch.setattr(ErsEstimator, "from_verified_bytes", staticmethod(counting_load))
+    store.rollback()  # back to the first: the object that served before, no load
+    holder.refresh(force=True)
+    assert holder.current() is first
+    store.activate(second_version)
+    holder.refresh(force=True)
+    assert holder.current() is second
+    assert loads == []
