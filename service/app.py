@@ -25,6 +25,7 @@ from service.queue import JobQueue
 from service.response_cache import ResponseCache
 from service.routes import router
 from service.settings import Settings
+from service.spare_core import SpareCore
 from service.state import ServiceState
 from service.verifier import Verifier
 from service.web import install_web
@@ -99,6 +100,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             settings.verify_processes, settings.verify_timeout_s, warm=settings.verify_warm
         ),
         cursors=CursorCodec(settings.data_dir / "cursor.key"),
+        spare=SpareCore(settings.spare_core),
     )
 
     @asynccontextmanager
@@ -115,6 +117,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             yield
         finally:
             state.verifier.close()
+            state.spare.close()
             if redis is not None:
                 redis.close()
 

@@ -372,7 +372,8 @@ def _estimate(state: ServiceState, body: EstimateRequest, png: bool) -> Response
     grid_key = state.grids.key(model.manifest.version, "grid", scene.canonical_json())
     grid = state.grids.get(grid_key)
     if grid is None:
-        grid = model.estimator.estimate(scene)
+        # half of the trees on a second thread while a core is idle (one waiting client)
+        grid = model.estimator.estimate(scene, helper=state.spare.spare())
         state.grids.put(grid_key, grid)
     doc = estimate_document(
         model.estimator,

@@ -65,6 +65,9 @@ class Settings(CoreSettings):
         Start the verification processes with the API process and load the planner in
         them at once (about 250 MB each), so the first verification is as fast as the
         others; false: on the first verification.
+    spare_core:
+        While a core is idle, a computed estimate walks half of its trees on a second
+        thread (:mod:`service.spare_core`); false: always one thread.
     header_timeout_s, body_timeout_s:
         A request whose headers are not complete this long after its first byte (or
         after the connection opened), or whose body is not complete this long after its
@@ -122,6 +125,7 @@ class Settings(CoreSettings):
     verify_processes: Annotated[int, Field(ge=0, le=16)] = 2
     verify_timeout_s: Annotated[float, Field(ge=1.0, le=600.0)] = 30.0
     verify_warm: bool = True
+    spare_core: bool = True
     estimate_cache_entries: Annotated[int, Field(ge=0, le=100_000)] = 256
     estimate_cache_mib: Annotated[int, Field(ge=1, le=4096)] = 64
 

@@ -19,6 +19,7 @@ from service.pagination import CursorCodec
 from service.queue import JobQueue
 from service.response_cache import ResponseCache
 from service.settings import Settings
+from service.spare_core import SpareCore
 from service.verifier import Verifier
 
 
@@ -36,4 +37,5 @@ class ServiceState:
     responses: ResponseCache[bytes]
     grids: ResponseCache[Estimate]
     verifier: Verifier
+    spare: SpareCore
     cursors: CursorCodec

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 from sklearn.ensemble import BaggingRegressor
 from sklearn.tree import DecisionTreeRegressor
 
-from ers.estimate.forest import CompactForest
+from ers.estimate.forest import SPLIT_MIN_ROWS, CompactForest
 
 
 def test_per_tree_outputs_match_scikit_learn_exactly() -> None:
@@ -32,6 +34,11 @@ def test_per_tree_outputs_match_scikit_learn_exactly() -> None:
     assert forest.layout == "ranked"
     np.testing.assert_array_equal(got, want)
     assert forest.predict_all(probe[:0]).shape == (25, 0)
+    # half of the trees walked on a helper thread: the same outputs, split or not
+    with ThreadPoolExecutor(1) as helper:
+        np.testing.assert_array_equal(forest.predict_all(probe, helper), want)
+        few = probe[: SPLIT_MIN_ROWS - 1]
+        np.testing.assert_array_equal(forest.predict_all(few, helper), want[:, : len(few)])
     # the two fallback layouts walk the same trees to the same leaves
     forest._ranked = None
     assert forest.layout == "packed"

@@ -37,7 +37,7 @@ from rq.serializers import JSONSerializer
 
 from ers.errors import ErsError
 from ers.exact import ExactLabeller, PartialLabel, PlannerConfig, merge_partials
-from ers.learn.training import TrainResult, train_and_publish
+from ers.learn.training import train_and_publish
 from ers.proc import call_in_background_session
 from ers.scene import parse_scene
 from model_store import ModelStore
@@ -227,19 +227,19 @@ def retrain(
                 job.connection.rpush(TEST_RETRAIN_PAUSED_KEY, str(horse))
                 time.sleep(pause_s)
 
-    settings = store_settings()
-    root = settings.data_dir
-    datasets = settings.datasets_dir
-    train_dirs, eval_dir = dataset_dirs(datasets)
-    extra = stored_labels(root / "labels")
-    progress(f"{len(train_dirs)} dataset folder(s) and {len(extra)} stored label(s)")
-    if not train_dirs and not extra:
-        raise ErsError(
-            "no training data: neither <datasets>/train (ERS_DATASETS_DIR) nor any "
-            "labelled scene in the labels store"
-        )
-    def run() -> TrainResult:
-        return train_and_publish(
+    def run() -> dict[str, Any]:
+        settings = store_settings()
+        root = settings.data_dir
+        datasets = settings.datasets_dir
+        train_dirs, eval_dir = dataset_dirs(datasets)
+        extra = stored_labels(root / "labels")
+        progress(f"{len(train_dirs)} dataset folder(s) and {len(extra)} stored label(s)")
+        if not train_dirs and not extra:
+            raise ErsError(
+                "no training data: neither <datasets>/train (ERS_DATASETS_DIR) nor any "
+                "labelled scene in the labels store"
+            )
+        result = train_and_publish(
             ModelStore(root / "models"),
             train_dirs,
             eval_dir,
@@ -252,15 +252,18 @@ def retrain(
             # publish, the service still reports the job's true outcome from the store
             extra_fields={"retrain_job": job.id} if job is not None else None,
         )
+        # the summary alone goes back: the trained model itself is large, and pickling
+        # it to the work-horse cost seconds of CPU at the horse's full weight
+        return {
+            "version": result.manifest.version,
+            "activated": result.activated,
+            "reason": result.reason,
+            "metrics": result.metrics,
+            "seconds": round(result.seconds, 3),
+        }
 
-    # Trained in a session of its own whose CPU weight is nice 10's (Linux autogroups):
-    # the API's processes keep most of the CPU while a model trains beside them, and this
-    # worker's labelling processes keep their share, since only the retrain yields.
-    result = call_in_background_session(run, nice=RETRAIN_NICE)
-    return {
-        "version": result.manifest.version,
-        "activated": result.activated,
-        "reason": result.reason,
-        "metrics": result.metrics,
-        "seconds": round(result.seconds, 3),
-    }
+    # All of it (reading the datasets, training, evaluating, publishing) in a session of
+    # its own whose CPU weight is nice 10's (Linux autogroups): the API's processes keep
+    # most of the CPU while a model trains beside them, and this worker's labelling
+    # processes keep their share, since only the retrain yields.
+    return call_in_background_session(run, nice=RETRAIN_NICE)

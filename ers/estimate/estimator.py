@@ -22,6 +22,7 @@ import time
 import zipfile
 import zlib
 from collections.abc import Sequence
+from concurrent.futures import Executor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -304,17 +305,24 @@ class ErsEstimator:
         mean[mean < self.zero_below] = 0.0
         return mean, std
 
-    def _predict_raw(self, scene: Scene, points: FloatArray) -> tuple[FloatArray, FloatArray]:
+    def _predict_raw(
+        self, scene: Scene, points: FloatArray, helper: Executor | None = None
+    ) -> tuple[FloatArray, FloatArray]:
         """Clipped mean (before ``zero_below``) and spread across trees at (N, 2) points."""
         self._check_fitted()
         x = np.ascontiguousarray(self._features(scene, points, self.free_map_), dtype=np.float32)
-        per_tree = self._forest.predict_all(x)
+        per_tree = self._forest.predict_all(x, helper)
         mean = np.clip(per_tree.mean(axis=0), 0.0, 1.0)
         std = per_tree.std(axis=0)
         return mean, std
 
-    def estimate(self, scene: Scene, grid: Grid | None = None) -> Estimate:
-        """The estimated ERS grid of ``scene`` (on ``grid``, default the scene's own)."""
+    def estimate(
+        self, scene: Scene, grid: Grid | None = None, helper: Executor | None = None
+    ) -> Estimate:
+        """The estimated ERS grid of ``scene`` (on ``grid``, default the scene's own).
+
+        ``helper``: an executor that walks half of the trees on its thread meanwhile
+        (:meth:`CompactForest.predict_all`), for a caller that knows a core is idle."""
         self._check_fitted()
         t0 = time.perf_counter()
         grid = grid or scene.grid
@@ -331,7 +339,7 @@ class ErsEstimator:
         std = np.zeros(len(flat))
         t2 = time.perf_counter()
         if active.any():
-            raw[active], std[active] = self._predict_raw(scene, flat[active])
+            raw[active], std[active] = self._predict_raw(scene, flat[active], helper)
         mean = np.where(raw < self.zero_below, 0.0, raw)
         t3 = time.perf_counter()
         warnings = []

@@ -4,7 +4,8 @@ scikit-learn keeps 64 bytes per node; an estimate touches every tree, so on a 20
 grid the time goes into fetching nodes through the cache, not into arithmetic. Here the
 200 trees are packed into flat arrays and traversed by a numba-compiled loop, in one
 thread: an estimate must stay fast while workers keep every core busy, and a parallel
-loop waits for its slowest thread.
+loop waits for its slowest thread. A caller that knows a core is idle may pass a helper
+thread, which then walks half of the trees (``predict_all(x, helper)``).
 
 Three layouts, the most compact one the forest allows (``CompactForest.layout``):
 
@@ -34,6 +35,7 @@ identical to ``tree_.predict`` in every layout (tests/test_forest.py checks this
 
 from __future__ import annotations
 
+from concurrent.futures import Executor
 from dataclasses import dataclass
 from typing import Any
 
@@ -42,6 +44,10 @@ import numpy as np
 import numpy.typing as npt
 
 FloatArray = npt.NDArray[np.float64]
+
+#: Samples from which ``predict_all`` splits the trees with a helper thread (below, the
+#: hand-over costs more than half the walk).
+SPLIT_MIN_ROWS = 64
 
 
 @numba.njit(cache=True, nogil=True)  # type: ignore[misc]
@@ -116,7 +122,14 @@ def _ranks(x: Any, sorted_thr: Any, starts: Any, out: Any) -> None:  # pragma: n
 
 @numba.njit(cache=True, nogil=True)  # type: ignore[misc]
 def _predict_ranked(
-    xr: Any, words: Any, leaf_value: Any, roots: Any, ends: Any, leaf_ends: Any, out: Any
+    xr: Any,
+    words: Any,
+    leaf_value: Any,
+    roots: Any,
+    ends: Any,
+    leaf_ends: Any,
+    leaf_begin: int,
+    out: Any,
 ) -> int:  # pragma: no cover - compiled
     # A node word w: right-child offset r = w & 0x1FFF (0: leaf), feature (w >> 13) & 7,
     # threshold rank w >> 16; at a leaf, w >> 13 indexes leaf_value. A step adds 1 (left),
@@ -124,7 +137,7 @@ def _predict_ranked(
     n_trees = roots.shape[0]
     n = xr.shape[0]
     touched = 0
-    leaf_start = 0
+    leaf_start = leaf_begin  # the first tree's first leaf value (trees may be a slice)
     for t in range(n_trees):
         root = roots[t]
         # Read one word of every cache line of the tree and its leaf values in address
@@ -394,8 +407,12 @@ class CompactForest:
     def n_trees(self) -> int:
         return int(len(self.roots))
 
-    def predict_all(self, x: npt.NDArray[np.float32]) -> FloatArray:
-        """(n_trees, N) outputs for a float32 (N, n_features) matrix."""
+    def predict_all(self, x: npt.NDArray[np.float32], helper: Executor | None = None) -> FloatArray:
+        """(n_trees, N) outputs for a float32 (N, n_features) matrix.
+
+        ``helper``: an executor whose thread walks half of the trees meanwhile (ranked
+        layout, at least ``SPLIT_MIN_ROWS`` samples): for a caller that knows a core is
+        idle. The outputs are the same."""
         x = np.ascontiguousarray(x, dtype=np.float32)
         out = np.empty((self.n_trees, len(x)), dtype=np.float64)
         if len(x) and self._ranked is not None:
@@ -406,7 +423,30 @@ class CompactForest:
                 )
             xr = np.empty((len(x), len(rk.starts) - 1), dtype=np.int32)
             _ranks(x, rk.sorted_thr, rk.starts, xr)
-            _predict_ranked(xr, rk.words, rk.leaf_value, self.roots, rk.ends, rk.leaf_ends, out)
+            h = self.n_trees // 2 if helper is not None and len(x) >= SPLIT_MIN_ROWS else 0
+            # the second half of the trees on the helper's thread (the kernel releases the
+            # GIL), the first half here; each half reads only its own trees
+            other = (
+                helper.submit(
+                    _predict_ranked,
+                    xr,
+                    rk.words,
+                    rk.leaf_value,
+                    self.roots[h:],
+                    rk.ends[h:],
+                    rk.leaf_ends[h:],
+                    int(rk.leaf_ends[h - 1]),
+                    out[h:],
+                )
+                if h and helper is not None
+                else None
+            )
+            n = h or self.n_trees
+            _predict_ranked(
+                xr, rk.words, rk.leaf_value, self.roots[:n], rk.ends[:n], rk.leaf_ends[:n], 0, out
+            )
+            if other is not None:
+                other.result()
         elif len(x) and self._packed is not None:
             thr, link = self._packed
             _predict_packed(x, thr[:, 0], link[:, 1], self.value, self.roots, out)
