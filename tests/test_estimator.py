@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import shutil
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -60,6 +61,19 @@ def test_estimate_shape_range_and_masks(model: ErsEstimator, scenes: list[LabelR
     on_table = table.contains(masked.grid.points().reshape(-1, 2)).reshape(25, 30)
     assert on_table.any() and (e.ers[on_table] == 0).all() and (e.std[on_table] == 0).all()
     assert not e.warnings
+
+
+def test_a_helper_thread_changes_no_estimate(
+    model: ErsEstimator, scenes: list[LabelResult]
+) -> None:
+    """With a helper (half of the trees on its thread) every estimate is bit for bit the
+    one-thread estimate."""
+    with ThreadPoolExecutor(1) as helper:
+        for lab in scenes[9:]:
+            alone = model.estimate(lab.scene)
+            helped = model.estimate(lab.scene, helper=helper)
+            np.testing.assert_array_equal(helped.ers, alone.ers)
+            np.testing.assert_array_equal(helped.std, alone.std)
 
 
 def test_infeasible_base_cells_are_zero(model: ErsEstimator) -> None:
