@@ -1,0 +1,119 @@
+"""Plain-estimate latency beside CPU-bound neighbours of several priorities (run by hand).
+
+    .venv/bin/python bench/cpu_neighbours.py --data-dir DIR [--modes none,5,19,idle]
+                                            [--duration-s 20] [--rounds 2]
+
+Starts ``ers serve`` (2 API processes, no labelling workers, verification off) on a free
+loopback port with ``--data-dir`` as ``ERS_DATA_DIR``, then, per round and mode, runs
+plain estimates from 4 clients at 10 req/s each (``bench/verify.py``'s clients, every
+request computed) for ``--duration-s`` while 2 CPU burners (numpy sorts) run beside it:
+``none`` (no burner), a nice value (``5``, ``19``), ``idle`` (``SCHED_IDLE``). Prints
+p50 / p99 per mode. It answers whether a neighbour slows the estimates through the
+scheduler (the p99 depends on the burners' priority) or through shared caches (it does
+not); the verification processes' priority was chosen with it.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+_HERE = Path(__file__).resolve().parent
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
+
+import argparse  # noqa: E402
+import importlib.util  # noqa: E402
+import os  # noqa: E402
+import signal  # noqa: E402
+import subprocess  # noqa: E402
+import time  # noqa: E402
+
+import httpx  # noqa: E402
+
+REPO = Path(__file__).resolve().parent.parent
+BURNER = """
+import os, sys
+mode = sys.argv[1]
+if mode == "idle":
+    os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+else:
+    os.nice(int(mode))
+import numpy as np
+a = np.random.rand(2_000_000)
+while True:
+    a.sort()
+    a = a[::-1].copy()
+"""
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--data-dir", type=Path, required=True, help="ERS_DATA_DIR (with a model)")
+    ap.add_argument("--modes", default="none,5,19,idle")
+    ap.add_argument("--duration-s", type=float, default=20.0)
+    ap.add_argument("--rounds", type=int, default=2)
+    args = ap.parse_args()
+    modes = args.modes.split(",")
+    for mode in modes:
+        if mode not in ("none", "idle") and not (mode.isdigit() and 0 <= int(mode) <= 19):
+            ap.error(f"--modes: {mode!r} is not none, idle or a nice value 0..19")
+
+    spec = importlib.util.spec_from_file_location("bench_verify", _HERE / "verify.py")
+    assert spec is not None and spec.loader is not None
+    bench_verify = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench_verify)
+    from service.embedded_redis import free_port
+
+    port = free_port()
+    url = f"http://127.0.0.1:{port}"
+    env = dict(os.environ)
+    env.pop("ERS_REDIS_URL", None)
+    env["ERS_DATA_DIR"] = str(args.data_dir)
+    env["ERS_VERIFY_PROCESSES"] = "0"
+    env.setdefault("ERS_CACHE_DIR", str(REPO / ".cache" / "ers"))
+    cmd = [sys.executable, "-m", "service.cli", "--port", str(port), "--processes", "0"]
+    cmd += ["--api-processes", "2"]
+    log = open(args.data_dir / "cpu_neighbours.log", "wb")  # noqa: SIM115 - closed below
+    proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=log, stderr=subprocess.STDOUT)
+    try:
+        deadline = time.monotonic() + 300
+        while True:
+            if proc.poll() is not None:
+                raise SystemExit(f"ers serve exited with {proc.returncode}; see {log.name}")
+            try:
+                if httpx.get(f"{url}/readyz", timeout=2).status_code == 200:
+                    break
+            except httpx.TransportError:
+                pass
+            if time.monotonic() > deadline:
+                raise SystemExit("ers serve did not become ready")
+            time.sleep(0.5)
+        plain = bench_verify._scenes(400, 93_000)
+        print("plain estimates, 4 clients at 10 req/s each, beside 2 CPU burners")
+        for _ in range(args.rounds):
+            for mode in modes:
+                burners = []
+                if mode != "none":
+                    burners = [
+                        subprocess.Popen([sys.executable, "-c", BURNER, mode]) for _ in range(2)
+                    ]
+                    time.sleep(1.0)
+                try:
+                    lat = bench_verify._plain_clients(url, 4, args.duration_s, plain, 10.0)
+                finally:
+                    for b in burners:
+                        b.kill()
+                        b.wait()
+                print(f"  burners {mode:>4}: {bench_verify._pcts(lat)}", flush=True)
+        return 0
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+        log.close()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
