@@ -8,9 +8,9 @@ loopback port with ``--data-dir`` as ``ERS_DATA_DIR``, then, per round and mode,
 plain estimates from 4 clients at 10 req/s each (``bench/verify.py``'s clients, every
 request computed) for ``--duration-s`` while 2 CPU burners (numpy sorts) run beside it:
 ``none`` (no burner), a nice value (``5``, ``19``), ``idle`` (``SCHED_IDLE``). Prints
-p50 / p99 per mode. It answers whether a neighbour slows the estimates through the
-scheduler (the p99 depends on the burners' priority) or through shared caches (it does
-not); the verification processes' priority was chosen with it.
+p50 / p99 per mode. If the p99 depends on the burners' priority, the scheduler is what
+slows the estimates; if it does not, shared caches or memory are. Run it a few times:
+one 20 s phase has only 800 requests, so the p99 is its 8 slowest.
 """
 
 from __future__ import annotations
