@@ -23,12 +23,8 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
 
 import argparse  # noqa: E402
 import importlib.util  # noqa: E402
-import os  # noqa: E402
-import signal  # noqa: E402
 import subprocess  # noqa: E402
 import time  # noqa: E402
-
-import httpx  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 BURNER = """
@@ -62,32 +58,8 @@ def main() -> int:
     assert spec is not None and spec.loader is not None
     bench_verify = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench_verify)
-    from service.embedded_redis import free_port
-
-    port = free_port()
-    url = f"http://127.0.0.1:{port}"
-    env = dict(os.environ)
-    env.pop("ERS_REDIS_URL", None)
-    env["ERS_DATA_DIR"] = str(args.data_dir)
-    env["ERS_VERIFY_PROCESSES"] = "0"
-    env.setdefault("ERS_CACHE_DIR", str(REPO / ".cache" / "ers"))
-    cmd = [sys.executable, "-m", "service.cli", "--port", str(port), "--processes", "0"]
-    cmd += ["--api-processes", "2"]
-    log = open(args.data_dir / "cpu_neighbours.log", "wb")  # noqa: SIM115 - closed below
-    proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=log, stderr=subprocess.STDOUT)
-    try:
-        deadline = time.monotonic() + 300
-        while True:
-            if proc.poll() is not None:
-                raise SystemExit(f"ers serve exited with {proc.returncode}; see {log.name}")
-            try:
-                if httpx.get(f"{url}/readyz", timeout=2).status_code == 200:
-                    break
-            except httpx.TransportError:
-                pass
-            if time.monotonic() > deadline:
-                raise SystemExit("ers serve did not become ready")
-            time.sleep(0.5)
+    log = args.data_dir / "cpu_neighbours.log"
+    with bench_verify.serve(args.data_dir, 2, log, {"ERS_VERIFY_PROCESSES": "0"}) as url:
         plain = bench_verify._scenes(400, 93_000)
         print("plain estimates, 4 clients at 10 req/s each, beside 2 CPU burners")
         for _ in range(args.rounds):
@@ -105,14 +77,7 @@ def main() -> int:
                         b.kill()
                         b.wait()
                 print(f"  burners {mode:>4}: {bench_verify._pcts(lat)}", flush=True)
-        return 0
-    finally:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(timeout=60)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-        log.close()
+    return 0
 
 
 if __name__ == "__main__":

@@ -25,6 +25,7 @@ _HERE = Path(__file__).resolve().parent
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
 
 import argparse  # noqa: E402
+import contextlib  # noqa: E402
 import os  # noqa: E402
 import shutil  # noqa: E402
 import signal  # noqa: E402
@@ -33,6 +34,7 @@ import subprocess  # noqa: E402
 import tempfile  # noqa: E402
 import threading  # noqa: E402
 import time  # noqa: E402
+from collections.abc import Iterator  # noqa: E402
 from typing import Any  # noqa: E402
 
 import httpx  # noqa: E402
@@ -60,6 +62,48 @@ def _nudged(scene: dict[str, Any], i: int) -> dict[str, Any]:
     c = obstacles[0]["center"]
     obstacles[0]["center"] = [c[0], c[1], c[2] + 1e-6 * i]
     return {**scene, "obstacles": obstacles}
+
+
+@contextlib.contextmanager
+def serve(
+    data_dir: Path, api_processes: int, log_path: Path, env: dict[str, str] | None = None
+) -> Iterator[str]:
+    """``ers serve`` (no labelling workers, its own Redis) on a free loopback port with
+    ``data_dir`` as ``ERS_DATA_DIR`` and ``env`` added; yields its URL once ready, stops
+    it at the end (SIGTERM, then SIGKILL after 60 s)."""
+    from service.embedded_redis import free_port
+
+    port = free_port()
+    url = f"http://127.0.0.1:{port}"
+    full = dict(os.environ)
+    full.pop("ERS_REDIS_URL", None)
+    full["ERS_DATA_DIR"] = str(data_dir)
+    full.setdefault("ERS_CACHE_DIR", str(REPO / ".cache" / "ers"))
+    full.update(env or {})
+    cmd = [sys.executable, "-m", "service.cli", "--port", str(port), "--processes", "0"]
+    cmd += ["--api-processes", str(api_processes)]
+    with open(log_path, "wb") as log:
+        proc = subprocess.Popen(cmd, cwd=REPO, env=full, stdout=log, stderr=subprocess.STDOUT)
+        try:
+            deadline = time.monotonic() + 300
+            while True:
+                if proc.poll() is not None:
+                    raise SystemExit(f"ers serve exited with {proc.returncode}; see {log_path}")
+                try:
+                    if httpx.get(f"{url}/readyz", timeout=2).status_code == 200:
+                        break
+                except httpx.TransportError:
+                    pass
+                if time.monotonic() > deadline:
+                    raise SystemExit("ers serve did not become ready")
+                time.sleep(0.5)
+            yield url
+        finally:
+            proc.send_signal(signal.SIGTERM)
+            try:
+                proc.wait(timeout=60)
+            except subprocess.TimeoutExpired:
+                proc.kill()
 
 
 def _plain_clients(
@@ -115,32 +159,15 @@ def main() -> int:
         help="plain requests/s per client on a fixed schedule (0: back to back)",
     )
     args = ap.parse_args()
-    from service.embedded_redis import free_port
-
     tmp = Path(tempfile.mkdtemp(prefix="ers-verify-"))
-    port = free_port()
-    url = f"http://127.0.0.1:{port}"
-    env = dict(os.environ)
-    env.pop("ERS_REDIS_URL", None)
-    env["ERS_DATA_DIR"] = str(args.data_dir or tmp / "data")
-    env.setdefault("ERS_CACHE_DIR", str(REPO / ".cache" / "ers"))
-    log = open(tmp / "serve.log", "wb")  # noqa: SIM115 - closed below
-    cmd = [sys.executable, "-m", "service.cli", "--port", str(port), "--processes", "0"]
-    cmd += ["--api-processes", str(args.api_processes)]
-    proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=log, stderr=subprocess.STDOUT)
     try:
-        deadline = time.monotonic() + 300
-        while True:
-            if proc.poll() is not None:
-                raise SystemExit(f"ers serve exited with {proc.returncode}; see {log.name}")
-            try:
-                if httpx.get(f"{url}/readyz", timeout=2).status_code == 200:
-                    break
-            except httpx.TransportError:
-                pass
-            if time.monotonic() > deadline:
-                raise SystemExit("ers serve did not become ready")
-            time.sleep(0.5)
+        return _run(args, tmp)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _run(args: argparse.Namespace, tmp: Path) -> int:
+    with serve(args.data_dir or tmp / "data", args.api_processes, tmp / "serve.log") as url:
         scenes = _scenes(args.scenes, 91_000)
         with httpx.Client(base_url=url, timeout=120) as c:
             # warm-up: spawns each API process's verification process
@@ -181,14 +208,6 @@ def main() -> int:
         print(f"plain estimates, 4 clients ({how}), while one client verifies: {_pcts(during)}")
         print(f"  verifications meanwhile: {_pcts(vtimes)}")
         return 0
-    finally:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(timeout=60)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-        log.close()
-        shutil.rmtree(tmp, ignore_errors=True)
 
 
 if __name__ == "__main__":
