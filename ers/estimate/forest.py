@@ -45,8 +45,8 @@ import numpy.typing as npt
 
 FloatArray = npt.NDArray[np.float64]
 
-#: Samples from which ``predict_all`` splits the trees with a helper thread (below, the
-#: hand-over costs more than half the walk).
+#: Samples from which ``predict_all`` splits the trees with a helper thread: a few
+#: samples' walk is too short to share (the value is a choice, not a measured optimum).
 SPLIT_MIN_ROWS = 64
 
 
