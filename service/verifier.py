@@ -173,7 +173,11 @@ class Verifier:
         return [by_cell[(int(r), int(c))] for r, c in cells], int(results[0][1])
 
     def close(self) -> None:
+        """Cancel what waits and join the processes (a running verification finishes
+        first). Without the join the API process exited before the pool's queues were
+        finalised, and every Ctrl-C of ``ers serve`` ended in the resource tracker's
+        "leaked semaphore objects" warning."""
         with self._lock:
             if self._pool is not None:
-                self._pool.shutdown(wait=False, cancel_futures=True)
+                self._pool.shutdown(wait=True, cancel_futures=True)
                 self._pool = None
