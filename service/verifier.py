@@ -31,6 +31,8 @@ logger = logging.getLogger("ers.service")
 
 #: CPU priority of the verification processes where the idle scheduling class is missing.
 VERIFY_NICE = 19
+#: Longest time closing waits for the verification processes to finish (s).
+CLOSE_TIMEOUT_S = 10.0
 #: Longest time /readyz waits for the verification processes' warm-up (s).
 WARM_READY_CAP_S = 120.0
 
@@ -173,11 +175,19 @@ class Verifier:
         return [by_cell[(int(r), int(c))] for r, c in cells], int(results[0][1])
 
     def close(self) -> None:
-        """Cancel what waits and join the processes (a running verification finishes
-        first). Without the join the API process exited before the pool's queues were
-        finalised, and every Ctrl-C of ``ers serve`` ended in the resource tracker's
-        "leaked semaphore objects" warning."""
+        """Cancel what waits and join the processes, for at most ``CLOSE_TIMEOUT_S`` (a
+        running verification finishes first; a stuck one is left to exit with its parent,
+        ``exit_when_orphaned``). Without the join the API process exited before the pool's
+        queues were finalised, and every Ctrl-C of ``ers serve`` ended in the resource
+        tracker's "leaked semaphore objects" warning."""
         with self._lock:
-            if self._pool is not None:
-                self._pool.shutdown(wait=True, cancel_futures=True)
-                self._pool = None
+            pool, self._pool = self._pool, None
+        if pool is not None:
+            joiner = threading.Thread(
+                target=pool.shutdown,
+                kwargs={"wait": True, "cancel_futures": True},
+                name="ers-verify-close",
+                daemon=True,
+            )
+            joiner.start()
+            joiner.join(CLOSE_TIMEOUT_S)
