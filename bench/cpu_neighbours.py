@@ -20,11 +20,14 @@ from pathlib import Path
 
 _HERE = Path(__file__).resolve().parent
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
+sys.path.insert(0, str(_HERE.parent))  # the repository root: bench.serving
 
 import argparse  # noqa: E402
-import importlib.util  # noqa: E402
 import subprocess  # noqa: E402
 import time  # noqa: E402
+
+from bench import verify as bench_verify  # noqa: E402
+from bench.serving import serve  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 BURNER = """
@@ -54,12 +57,9 @@ def main() -> int:
         if mode not in ("none", "idle") and not (mode.isdigit() and 0 <= int(mode) <= 19):
             ap.error(f"--modes: {mode!r} is not none, idle or a nice value 0..19")
 
-    spec = importlib.util.spec_from_file_location("bench_verify", _HERE / "verify.py")
-    assert spec is not None and spec.loader is not None
-    bench_verify = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench_verify)
     log = args.data_dir / "cpu_neighbours.log"
-    with bench_verify.serve(args.data_dir, 2, log, {"ERS_VERIFY_PROCESSES": "0"}) as url:
+    off = {"ERS_VERIFY_PROCESSES": "0"}
+    with serve(args.data_dir, api_processes=2, env=off, log_path=log) as url:
         plain = bench_verify._scenes(400, 93_000)
         print("plain estimates, 4 clients at 10 req/s each, beside 2 CPU burners")
         for _ in range(args.rounds):

@@ -27,21 +27,19 @@ from pathlib import Path
 # folder would come first on sys.path and hide it. Keep the folder off the path.
 _HERE = Path(__file__).resolve().parent
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
+sys.path.insert(0, str(_HERE.parent))  # the repository root: bench.serving
 
 import argparse  # noqa: E402
 import os  # noqa: E402
 import shutil  # noqa: E402
-import signal  # noqa: E402
 import statistics  # noqa: E402
-import subprocess  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
-from collections.abc import Iterator  # noqa: E402
-from contextlib import contextmanager  # noqa: E402
 from typing import Any  # noqa: E402
 
 import httpx  # noqa: E402
 
+from bench.serving import serve  # noqa: E402
 from ers.scene import EXAMPLE_SCENE  # noqa: E402
 
 REPO = _HERE.parent
@@ -55,51 +53,6 @@ LABEL_SCENE: dict[str, Any] = {
         {"center": [0.1, 0.55, 0.08], "size": [0.3, 0.12, 0.16], "yaw": 0.1},
     ],
 }
-
-
-def free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-@contextmanager
-def serve(data_dir: Path, processes: int) -> Iterator[str]:
-    """A private ``ers serve`` (embedded Redis, ``processes`` workers); yields its URL."""
-    port = free_port()
-    env = dict(os.environ)
-    env["ERS_DATA_DIR"] = str(data_dir)
-    env.pop("ERS_REDIS_URL", None)
-    env.setdefault("ERS_CACHE_DIR", str(REPO / ".cache" / "ers"))
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "service.cli", "--port", str(port), "--processes", str(processes)],
-        cwd=REPO,
-        env=env,
-    )
-    url = f"http://127.0.0.1:{port}"
-    try:
-        deadline = time.monotonic() + 900
-        while True:
-            if proc.poll() is not None:
-                raise SystemExit(f"ers serve exited with {proc.returncode}")
-            try:
-                if httpx.get(f"{url}/readyz", timeout=2).status_code == 200:
-                    break
-            except httpx.TransportError:
-                pass
-            if time.monotonic() > deadline:
-                raise SystemExit("ers serve did not become ready within 900 s")
-            time.sleep(0.5)
-        yield url
-    finally:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(timeout=60)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
 
 
 def _pct(values: list[float], q: float) -> float:
@@ -219,7 +172,7 @@ def bench_label(data_dir: Path) -> None:
     print("\nlabelling one default 20 x 20 scene (3 obstacles) through the queue")
     seconds = {}
     for workers in (1, 2):
-        with serve(data_dir, workers) as url:
+        with serve(data_dir, processes=workers, ready_timeout_s=900) as url:
             seconds[workers] = label_once(url)
         print(f"  {workers} worker(s): {seconds[workers]:.1f} s")
     print(f"  ratio 2 workers / 1 worker: {seconds[2] / seconds[1]:.2f} (target <= 0.6)")
@@ -242,7 +195,7 @@ def main() -> int:
                 bench_estimate(args.url, args.requests)
                 bench_raw_client(args.url, args.requests)
             else:
-                with serve(data_dir, 0) as url:
+                with serve(data_dir, ready_timeout_s=900) as url:
                     bench_estimate(url, args.requests)
                     bench_raw_client(url, args.requests)
         if not args.skip_label:

@@ -27,17 +27,15 @@ from pathlib import Path
 # script can ever shadow a library module (bench/http.py once hid the standard library's).
 _HERE = Path(__file__).resolve().parent
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
+sys.path.insert(0, str(_HERE.parent))  # the repository root: bench.serving
 
 import argparse  # noqa: E402
 import asyncio  # noqa: E402
 import json  # noqa: E402
-import os  # noqa: E402
 import secrets  # noqa: E402
 import shutil  # noqa: E402
-import signal  # noqa: E402
 import socket  # noqa: E402
 import statistics  # noqa: E402
-import subprocess  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
 from collections import Counter  # noqa: E402
@@ -46,9 +44,9 @@ from typing import Any  # noqa: E402
 
 import httpx  # noqa: E402
 
+from bench.serving import serve  # noqa: E402
 from ers.scene import EXAMPLE_SCENE  # noqa: E402
 
-REPO = Path(__file__).resolve().parent.parent
 SCENE: dict[str, Any] = EXAMPLE_SCENE
 READY_TIMEOUT_S = 300.0  # s, first-model training included
 REQUEST_TIMEOUT_S = 30.0  # s, per request
@@ -97,12 +95,6 @@ class Tally:
                 "consecutive answers (API processes swap independently, each within its "
                 "model check interval)"
             )
-
-
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
 
 
 class RawClient:
@@ -257,20 +249,6 @@ def scene_requests(port: int, n: int) -> list[bytes]:
     return [estimate_request("127.0.0.1", port, s) for s in scenes]
 
 
-def wait_ready(url: str, proc: subprocess.Popen[bytes]) -> None:
-    deadline = time.monotonic() + READY_TIMEOUT_S
-    while time.monotonic() < deadline:
-        if proc.poll() is not None:
-            raise SystemExit(f"ers serve exited with {proc.returncode}")
-        try:
-            if httpx.get(f"{url}/readyz", timeout=2).status_code == 200:
-                return
-        except httpx.TransportError:
-            pass
-        time.sleep(0.5)
-    raise SystemExit("ers serve did not become ready")
-
-
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--duration-s", type=float, default=60.0)
@@ -300,63 +278,51 @@ def main() -> int:
     tmp = None if args.data_dir else Path(tempfile.mkdtemp(prefix="ers-load-"))
     data = args.data_dir or (tmp / "data")  # type: ignore[operator]
     token = secrets.token_urlsafe(24)
-    port = free_port()
-    url = f"http://127.0.0.1:{port}"
-    env = dict(os.environ)
-    env.pop("ERS_REDIS_URL", None)
-    env.update({"ERS_DATA_DIR": str(data), "ERS_ADMIN_TOKEN": token})
-    env.setdefault("ERS_CACHE_DIR", str(REPO / ".cache" / "ers"))
     data.mkdir(parents=True, exist_ok=True)
-    log = open(data / "serve.log", "wb")  # noqa: SIM115 - closed below
-    cmd = [sys.executable, "-m", "service.cli", "--port", str(port), "--processes", "1"]
-    if args.api_processes is not None:
-        cmd += ["--api-processes", str(args.api_processes)]
-    proc = subprocess.Popen(
-        cmd,
-        cwd=REPO,
-        env=env,
-        stdout=log,
-        stderr=subprocess.STDOUT,
-    )
+    log = data / "serve.log"
+    t0 = time.monotonic()
     try:
-        t0 = time.monotonic()
-        wait_ready(url, proc)
-        print(f"ers serve ready on {url} after {time.monotonic() - t0:.1f} s (log: {log.name})")
-        requests = scene_requests(port, args.scenes)
-        print(
-            f"{args.clients} clients, 20 x 20 grid, {args.scenes} distinct scene(s), "
-            f"{args.duration_s:.0f} s per phase"
-        )
-        steady = asyncio.run(load_phase(url, args.clients, args.duration_s, None, requests))
-        if args.steady_only:
-            return 0
-        during = asyncio.run(
-            load_phase(url, args.clients, args.duration_s, token, requests, args.retrain_timeout_s)
-        )
-        if steady.latencies_s and during.latencies_s:
-            p99 = [
-                statistics.quantiles(t.latencies_s, n=100, method="inclusive")[98]
-                for t in (steady, during)
-            ]
-            print(
-                f"\nretrain + activations vs steady: p99 {p99[1] * 1e3:.1f} / "
-                f"{p99[0] * 1e3:.1f} ms = {p99[1] / p99[0]:.2f}x (target <= 2x), slowest "
-                f"request {max(during.latencies_s) * 1e3:.0f} ms (target < 1000 ms)"
-            )
-        if sum(during.errors.values()):
-            print("\nFAIL: errors during retrain and activation")
-            return 1
-        return 0
+        with serve(
+            data,
+            processes=1,
+            api_processes=args.api_processes,
+            env={"ERS_ADMIN_TOKEN": token},
+            log_path=log,
+            ready_timeout_s=READY_TIMEOUT_S,
+        ) as url:
+            return _run(args, url, token, log, time.monotonic() - t0)
     finally:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(timeout=60)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-        log.close()
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _run(args: argparse.Namespace, url: str, token: str, log: Path, ready_s: float) -> int:
+    print(f"ers serve ready on {url} after {ready_s:.1f} s (log: {log})")
+    requests = scene_requests(int(url.rsplit(":", 1)[1]), args.scenes)
+    print(
+        f"{args.clients} clients, 20 x 20 grid, {args.scenes} distinct scene(s), "
+        f"{args.duration_s:.0f} s per phase"
+    )
+    steady = asyncio.run(load_phase(url, args.clients, args.duration_s, None, requests))
+    if args.steady_only:
+        return 0
+    during = asyncio.run(
+        load_phase(url, args.clients, args.duration_s, token, requests, args.retrain_timeout_s)
+    )
+    if steady.latencies_s and during.latencies_s:
+        p99 = [
+            statistics.quantiles(t.latencies_s, n=100, method="inclusive")[98]
+            for t in (steady, during)
+        ]
+        print(
+            f"\nretrain + activations vs steady: p99 {p99[1] * 1e3:.1f} / "
+            f"{p99[0] * 1e3:.1f} ms = {p99[1] / p99[0]:.2f}x (target <= 2x), slowest "
+            f"request {max(during.latencies_s) * 1e3:.0f} ms (target < 1000 ms)"
+        )
+    if sum(during.errors.values()):
+        print("\nFAIL: errors during retrain and activation")
+        return 1
+    return 0
 
 
 if __name__ == "__main__":

@@ -23,21 +23,19 @@ from pathlib import Path
 
 _HERE = Path(__file__).resolve().parent
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
+sys.path.insert(0, str(_HERE.parent))  # the repository root: bench.serving
 
 import argparse  # noqa: E402
-import contextlib  # noqa: E402
-import os  # noqa: E402
 import shutil  # noqa: E402
-import signal  # noqa: E402
 import statistics  # noqa: E402
-import subprocess  # noqa: E402
 import tempfile  # noqa: E402
 import threading  # noqa: E402
 import time  # noqa: E402
-from collections.abc import Iterator  # noqa: E402
 from typing import Any  # noqa: E402
 
 import httpx  # noqa: E402
+
+from bench.serving import serve  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -62,48 +60,6 @@ def _nudged(scene: dict[str, Any], i: int) -> dict[str, Any]:
     c = obstacles[0]["center"]
     obstacles[0]["center"] = [c[0], c[1], c[2] + 1e-6 * i]
     return {**scene, "obstacles": obstacles}
-
-
-@contextlib.contextmanager
-def serve(
-    data_dir: Path, api_processes: int, log_path: Path, env: dict[str, str] | None = None
-) -> Iterator[str]:
-    """``ers serve`` (no labelling workers, its own Redis) on a free loopback port with
-    ``data_dir`` as ``ERS_DATA_DIR`` and ``env`` added; yields its URL once ready, stops
-    it at the end (SIGTERM, then SIGKILL after 60 s)."""
-    from service.embedded_redis import free_port
-
-    port = free_port()
-    url = f"http://127.0.0.1:{port}"
-    full = dict(os.environ)
-    full.pop("ERS_REDIS_URL", None)
-    full["ERS_DATA_DIR"] = str(data_dir)
-    full.setdefault("ERS_CACHE_DIR", str(REPO / ".cache" / "ers"))
-    full.update(env or {})
-    cmd = [sys.executable, "-m", "service.cli", "--port", str(port), "--processes", "0"]
-    cmd += ["--api-processes", str(api_processes)]
-    with open(log_path, "wb") as log:
-        proc = subprocess.Popen(cmd, cwd=REPO, env=full, stdout=log, stderr=subprocess.STDOUT)
-        try:
-            deadline = time.monotonic() + 300
-            while True:
-                if proc.poll() is not None:
-                    raise SystemExit(f"ers serve exited with {proc.returncode}; see {log_path}")
-                try:
-                    if httpx.get(f"{url}/readyz", timeout=2).status_code == 200:
-                        break
-                except httpx.TransportError:
-                    pass
-                if time.monotonic() > deadline:
-                    raise SystemExit("ers serve did not become ready")
-                time.sleep(0.5)
-            yield url
-        finally:
-            proc.send_signal(signal.SIGTERM)
-            try:
-                proc.wait(timeout=60)
-            except subprocess.TimeoutExpired:
-                proc.kill()
 
 
 def _plain_clients(
@@ -167,7 +123,8 @@ def main() -> int:
 
 
 def _run(args: argparse.Namespace, tmp: Path) -> int:
-    with serve(args.data_dir or tmp / "data", args.api_processes, tmp / "serve.log") as url:
+    data_dir = args.data_dir or tmp / "data"
+    with serve(data_dir, api_processes=args.api_processes, log_path=tmp / "serve.log") as url:
         scenes = _scenes(args.scenes, 91_000)
         with httpx.Client(base_url=url, timeout=120) as c:
             # warm-up: spawns each API process's verification process
