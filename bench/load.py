@@ -44,7 +44,7 @@ from typing import Any  # noqa: E402
 
 import httpx  # noqa: E402
 
-from bench.serving import serve  # noqa: E402
+from bench.serving import serve, tree_cpu_s  # noqa: E402
 from ers.scene import EXAMPLE_SCENE  # noqa: E402
 
 SCENE: dict[str, Any] = EXAMPLE_SCENE
@@ -228,17 +228,36 @@ async def load_phase(
 ) -> Tally:
     tally = Tally()
     stop_at = [time.monotonic() + duration_s]  # a list: admin_actions may move it
+    cpu0, own0 = tree_cpu_s(url), time.process_time()
     t0 = time.monotonic()
     step = max(1, len(requests) // clients)
     tasks = [client_loop(url, requests, i * step, stop_at, tally) for i in range(clients)]
     if token is not None:
         tasks.append(admin_actions(url, token, stop_at, duration_s, retrain_timeout_s))
     await asyncio.gather(*tasks)
-    tally.report(
-        "estimate load" + (" during retrain + activation" if token else ""),
-        time.monotonic() - t0,
-    )
+    wall = time.monotonic() - t0
+    tally.report("estimate load" + (" during retrain + activation" if token else ""), wall)
+    report_cpu(cpu0, tree_cpu_s(url), time.process_time() - own0, len(tally.latencies_s), wall)
     return tally
+
+
+def report_cpu(
+    before: dict[str, float], after: dict[str, float], own_s: float, n: int, wall_s: float
+) -> None:
+    """Where the two cores went: CPU ms per answered request of the service's processes
+    (those that used more than 1 % of the phase) and of this load generator."""
+    if not n:
+        return
+    used = {k: after[k] - before[k] for k in after if k in before}
+    busy = {k: v for k, v in used.items() if v > 0.01 * wall_s}
+    total = sum(used.values())
+    print(
+        f"  CPU per request: service {total / n * 1e3:.2f} ms "
+        f"({total / wall_s:.2f} cores), load generator {own_s / n * 1e3:.2f} ms "
+        f"({own_s / wall_s:.2f} cores)"
+    )
+    for k, v in sorted(busy.items(), key=lambda kv: -kv[1]):
+        print(f"    {v / n * 1e3:6.2f} ms  {k}")
 
 
 def scene_requests(port: int, n: int) -> list[bytes]:

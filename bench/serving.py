@@ -18,6 +18,45 @@ from pathlib import Path
 import httpx
 
 REPO = Path(__file__).resolve().parent.parent
+#: pid of the ``ers serve`` process behind each URL that :func:`serve` yields
+_PIDS: dict[str, int] = {}
+_CLK_TCK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+
+
+def _children() -> dict[int, list[int]]:
+    kids: dict[int, list[int]] = {}
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            stat = (d / "stat").read_text()
+        except OSError:  # gone meanwhile
+            continue
+        ppid = int(stat[stat.rindex(")") + 2 :].split()[1])
+        kids.setdefault(ppid, []).append(int(d.name))
+    return kids
+
+
+def tree_cpu_s(url: str) -> dict[str, float]:
+    """CPU seconds (user + system) used so far by the ``ers serve`` behind ``url`` and
+    each of its descendant processes, keyed ``"pid name"`` (Linux ``/proc``; empty
+    elsewhere). A process that exited is missing, so compare keys present in both."""
+    root = _PIDS.get(url)
+    if root is None or not Path("/proc").is_dir():
+        return {}
+    kids, out, todo = _children(), {}, [root]
+    while todo:
+        pid = todo.pop()
+        todo.extend(kids.get(pid, []))
+        try:
+            stat = Path(f"/proc/{pid}/stat").read_text()
+            cmd = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        f = stat[stat.rindex(")") + 2 :].split()
+        name = " ".join(a.decode(errors="replace") for a in cmd[:3] if a)[-60:]
+        out[f"{pid} {name}"] = (int(f[11]) + int(f[12])) / _CLK_TCK
+    return out
 
 
 @contextlib.contextmanager
@@ -67,8 +106,10 @@ def serve(
                         f"ers serve did not become ready within {ready_timeout_s:.0f} s"
                     )
                 time.sleep(0.5)
+            _PIDS[url] = proc.pid
             yield url
         finally:
+            _PIDS.pop(url, None)
             proc.send_signal(signal.SIGTERM)
             try:
                 proc.wait(timeout=60)
