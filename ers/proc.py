@@ -30,6 +30,23 @@ def die_with_parent(sig: int = signal.SIGKILL, parent_pid: int | None = None) ->
     return True
 
 
+#: CPU priority of :func:`idle_priority` where the idle scheduling class is missing.
+IDLE_FALLBACK_NICE = 19
+
+
+def idle_priority() -> str:
+    """Put this process in the idle scheduling class (``SCHED_IDLE``), which runs only on
+    CPU time no normal process of its session wants (a burst of plain estimates preempts
+    it at once); at nice 19 where that class does not exist. Children inherit it. Returns
+    which one it got ("idle" or "nice N")."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+    except (AttributeError, OSError):
+        os.nice(max(0, IDLE_FALLBACK_NICE - os.nice(0)))
+        return f"nice {os.nice(0)}"
+    return "idle"
+
+
 def exit_when_orphaned(parent_pid: int, interval_s: float = 1.0) -> None:
     """Exit this process (status 0, no clean-up) soon after its parent ``parent_pid`` is
     gone: at once if it already is, then a daemon thread compares the parent PID every

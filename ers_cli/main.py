@@ -132,6 +132,37 @@ def run_label(scene: Any, args: argparse.Namespace) -> Any:
         progress.close()
 
 
+def cmd_cache_warm(args: argparse.Namespace) -> int:
+    """Solve the grasp goals of every cell a label or verification on the grid can need."""
+    from ers.exact import ExactLabeller, LabelResult
+    from ers.scene import load_scene, parse_scene
+
+    if args.idle:
+        from ers.proc import idle_priority
+
+        idle_priority()  # the pool's processes inherit it
+    scene = load_scene(Path(args.scene)) if args.scene else parse_scene(EXAMPLE_SCENE)
+    scene = _scene_with_grid(scene, args)
+    empty = Path(args.datasets) / "empty" / "scene-0000.json"
+    progress = _Progress(not args.quiet)
+    t0 = time.perf_counter()
+    try:
+        with ExactLabeller(
+            _planner_config(args), processes=args.processes, progress=progress
+        ) as lab:
+            if empty.exists():
+                lab.prime_bound(LabelResult.from_json(json.loads(empty.read_text())))
+            solved, cached = lab.warm_goals(scene.target, scene.base_z, scene.grid)
+    finally:
+        progress.close()
+    print(
+        f"grasp goals of {solved + cached} cells of the {scene.grid.nx}x{scene.grid.ny} grid "
+        f"cached ({solved} solved now in {time.perf_counter() - t0:.1f} s, {cached} were "
+        "cached already)"
+    )
+    return 0
+
+
 def cmd_label(args: argparse.Namespace) -> int:
     from ers.scene import load_scene
 
@@ -641,6 +672,33 @@ def build_parser() -> argparse.ArgumentParser:
     label.add_argument("--out", required=True, help="label JSON file to write")
     _add_label_options(label)
     label.set_defaults(func=cmd_label)
+
+    cache = sub.add_parser("cache", help="the labeller's capability cache (ERS_CACHE_DIR)")
+    cache_sub = cache.add_subparsers(dest="cache_command", required=True)
+    warm = cache_sub.add_parser(
+        "warm",
+        help="solve the grasp goals of every cell of a grid that labels and verifications "
+        "can need (seconds of IK per cell, once per machine; ers serve runs this itself)",
+    )
+    warm.add_argument(
+        "--scene",
+        default=None,
+        help="scene JSON file whose target, base height and grid to use (default: the "
+        "example scene's, on the default 20 x 20 grid); its obstacles do not matter",
+    )
+    warm.add_argument(
+        "--datasets",
+        default="datasets",
+        help="committed datasets folder: its empty/scene-0000.json gives the empty-scene "
+        "bound without planning it (default: datasets)",
+    )
+    warm.add_argument(
+        "--idle",
+        action="store_true",
+        help="run in the idle scheduling class (only on CPU time nothing else wants)",
+    )
+    _add_label_options(warm)
+    warm.set_defaults(func=cmd_cache_warm)
 
     plot = sub.add_parser("plot", help="heatmap picture of a label or estimate JSON file")
     plot.add_argument(

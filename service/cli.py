@@ -12,6 +12,9 @@
   default: all cores): estimates are latency-critical and labelling is batch work, so
   on the same cores the kernel serves requests first and labelling takes what is left.
   Prints "API on ..." once the socket listens; stops everything on Ctrl-C or SIGTERM.
+* Unless ``ERS_WARM_GOALS`` is false, solves the default grid's grasp goals that the
+  capability cache lacks (``ers cache warm --idle``) in the idle scheduling class, so
+  that verifications on a new machine stop waiting seconds per cell for them.
 """
 
 from __future__ import annotations
@@ -30,7 +33,7 @@ from types import FrameType
 from pydantic import SecretStr
 
 from ers.errors import ErsError
-from ers.proc import die_with_parent
+from ers.proc import die_with_parent, idle_priority
 from service.settings import Settings
 
 #: How long workers get to finish their current job on shutdown before they are killed (s).
@@ -132,6 +135,51 @@ def _start_workers(processes: int, redis_url: str, settings: Settings) -> subpro
         # ... and if serve is killed outright, the supervisor goes too (it stops its own)
         preexec_fn=lambda: die_with_parent(signal.SIGTERM, parent),
     )
+
+
+def _start_goal_warmer(settings: Settings) -> subprocess.Popen[bytes]:
+    """``ers cache warm --idle`` of the default grid, in serve's own session (the idle
+    class yields to the API processes of the same session; a session of its own would get
+    an equal share of the CPU under autogroup scheduling), its output in the data dir."""
+    datasets = settings.datasets_dir or Path("datasets")
+    log = open(settings.data_dir / "warm-goals.log", "wb")  # noqa: SIM115 - the child's
+    parent = os.getpid()
+    try:
+        return subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "ers_cli",
+                "cache",
+                "warm",
+                "--idle",
+                "--quiet",
+                "--datasets",
+                str(datasets.resolve()),
+            ],
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            preexec_fn=lambda: _idle_child(parent),  # idle from its first import on
+        )
+    finally:
+        log.close()
+
+
+def _idle_child(parent: int) -> None:
+    die_with_parent(signal.SIGTERM, parent)
+    idle_priority()
+
+
+def _stop_child(proc: subprocess.Popen[bytes], timeout_s: float = 10.0) -> None:
+    """SIGTERM, then SIGKILL after ``timeout_s``."""
+    if proc.poll() is not None:
+        return
+    proc.send_signal(signal.SIGTERM)
+    try:
+        proc.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
 
 
 def _stop_workers(proc: subprocess.Popen[bytes]) -> None:
@@ -264,6 +312,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     redis_server: EmbeddedRedis | None = None
     watch: RedisWatch | None = None
     workers: subprocess.Popen[bytes] | None = None
+    warmer: subprocess.Popen[bytes] | None = None
     try:
         owner_fd = own_data_dir(settings.data_dir)  # noqa: F841 - held until exit
         url = settings.redis_url_value()
@@ -290,6 +339,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             workers = _start_workers(processes, url, settings)
             _say(f"started {processes} worker process(es)")
         _show_example_estimate(settings)
+        if settings.warm_goals:
+            warmer = _start_goal_warmer(settings)
+            _say(
+                "solving the grasp goals the capability cache lacks in the background, "
+                f"in the idle class (log: {settings.data_dir / 'warm-goals.log'})"
+            )
         port = sock.getsockname()[1]
         sock.listen(BACKLOG)  # connections queue from now on, and are answered shortly
         _say(
@@ -322,6 +377,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
         sock.close()
+        if warmer is not None:
+            _stop_child(warmer)
         if workers is not None:
             _say("stopping workers")
             _stop_workers(workers)

@@ -65,6 +65,11 @@ class Settings(CoreSettings):
         Start the verification processes with the API process and load the planner in
         them at once (about 250 MB each), so the first verification is as fast as the
         others; false: on the first verification.
+    warm_goals:
+        ``ers serve`` solves, in the background and in the idle scheduling class, the
+        grasp goals of the default grid's cells that its capability cache lacks
+        (``ers cache warm --idle``; about 4 minutes on 2 cores once per machine), so that
+        verifications on a new machine stop waiting for them; false: off.
     spare_core:
         While a core is idle, a computed estimate walks half of its trees on a second
         thread (:mod:`service.spare_core`); false: always one thread.
@@ -125,6 +130,7 @@ class Settings(CoreSettings):
     verify_processes: Annotated[int, Field(ge=0, le=16)] = 2
     verify_timeout_s: Annotated[float, Field(ge=1.0, le=600.0)] = 30.0
     verify_warm: bool = True
+    warm_goals: bool = True
     spare_core: bool = True
     estimate_cache_entries: Annotated[int, Field(ge=0, le=100_000)] = 256
     estimate_cache_mib: Annotated[int, Field(ge=1, le=4096)] = 64

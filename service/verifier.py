@@ -29,8 +29,6 @@ from service.errors import Unavailable
 
 logger = logging.getLogger("ers.service")
 
-#: CPU priority of the verification processes where the idle scheduling class is missing.
-VERIFY_NICE = 19
 #: Longest time closing waits for the verification processes to finish (s).
 CLOSE_TIMEOUT_S = 10.0
 #: Longest time /readyz waits for the verification processes' warm-up (s).
@@ -39,22 +37,10 @@ WARM_READY_CAP_S = 120.0
 _labeller: Any = None
 
 
-def lower_priority() -> str:
-    """Put this process in the idle scheduling class, which runs only on CPU time no
-    normal process of its group wants (a burst of plain estimates preempts it at once);
-    at nice 19 where that class does not exist. Returns which one it got."""
-    try:
-        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
-    except (AttributeError, OSError):
-        os.nice(max(0, VERIFY_NICE - os.nice(0)))
-        return f"nice {os.nice(0)}"
-    return "idle"
-
-
 def _init(parent_pid: int, warm: bool) -> None:  # pragma: no cover - in the pool's process
-    from ers.proc import exit_when_orphaned
+    from ers.proc import exit_when_orphaned, idle_priority
 
-    lower_priority()
+    idle_priority()
     exit_when_orphaned(parent_pid)  # an API process killed outright leaves no planner behind
     if warm:
         _warm_up()

@@ -17,6 +17,9 @@ from ers.scene import Scene, parse_scene
 # processes per API process would make the suite slower. test_verify.py checks the warm
 # start itself.
 os.environ.setdefault("ERS_VERIFY_WARM", "0")
+# Nor does ers serve solve the default grid's missing grasp goals in the background: it
+# would plan beside every test's own work. test_serve.py checks the goal warmer itself.
+os.environ.setdefault("ERS_WARM_GOALS", "0")
 
 #: The issue's example scene, as parsed JSON.
 EXAMPLE_SCENE: dict[str, Any] = {

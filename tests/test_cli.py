@@ -205,3 +205,53 @@ def test_estimate_without_a_model_says_what_to_do(
     assert rc == 2
     assert "ers train" in capsys.readouterr().err
     assert not (tmp_path / "e.json").exists()
+
+
+@pytest.mark.slow
+def test_cache_warm_solves_the_goals_labels_use_once(tmp_path: Path) -> None:
+    """``ers cache warm`` on an empty cache solves each cell the bound allows, as the
+    labeller would (the same goals), and a second run finds them all cached."""
+    import os
+    import subprocess
+    import sys
+
+    import numpy as np
+
+    from ers.exact import PlannerConfig, cell_goals
+    from ers.exact.config import cache_dir
+    from ers.scene import EXAMPLE_SCENE, parse_scene
+
+    repo = Path(__file__).resolve().parent.parent
+    # two cells of the default grid (centres x = -0.15 and -0.05 m, y = -0.45 m), so the
+    # committed empty-scene label gives their bound without planning it
+    grid = {"x_min": -0.2, "x_max": 0.0, "y_min": -0.5, "y_max": -0.4, "nx": 2, "ny": 1}
+    scene_file = tmp_path / "scene.json"
+    scene_file.write_text(json.dumps({**EXAMPLE_SCENE, "grid": grid}))
+    cache = tmp_path / "cache"
+    env = {
+        **os.environ,
+        "ERS_CACHE_DIR": str(cache),
+        "NUMBA_CACHE_DIR": str(cache_dir() / "numba"),  # compiled kernels: not the subject
+    }
+    cmd = [sys.executable, "-m", "ers_cli", "cache", "warm", "--scene", str(scene_file)]
+    cmd += ["--processes", "1", "--quiet", "--idle"]
+    first = subprocess.run(cmd, cwd=repo, env=env, capture_output=True, text=True, timeout=300)
+    assert first.returncode == 0, first.stderr
+    assert "grasp goals of 2 cells of the 2x1 grid cached (2 solved now" in first.stdout
+    files = sorted(cache.glob("goals-*/*.npz"))
+    assert [f.name for f in files] == [
+        "-0.050000000_-0.450000000.npz",
+        "-0.150000000_-0.450000000.npz",
+    ]
+    scene = parse_scene(EXAMPLE_SCENE)
+    for f in files:
+        x, y = (float(v) for v in f.stem.split("_"))
+        want = cell_goals(scene.target, scene.base_z, (x, y), PlannerConfig()).goals
+        with np.load(f) as got:
+            # the same goals per direction; their values agree to rounding (a goal solved
+            # in a labelling process can differ from a fresh process's in the 9th digit)
+            np.testing.assert_array_equal(np.isnan(got["goals"]), np.isnan(want))
+            np.testing.assert_allclose(got["goals"], want, rtol=0, atol=1e-6)
+    second = subprocess.run(cmd, cwd=repo, env=env, capture_output=True, text=True, timeout=300)
+    assert second.returncode == 0, second.stderr
+    assert "(0 solved now" in second.stdout and "2 were cached already" in second.stdout

@@ -331,6 +331,16 @@ def _read(path: Path, key: str, tag: str, config: PlannerConfig) -> CellGoals | 
     return CellGoals(goals=goals, repair=repair)
 
 
+def goals_cached(
+    target: Target, base_z: float, xy: tuple[float, float], config: PlannerConfig
+) -> bool:
+    """Whether the disk cache holds valid goals of the cell at ``xy`` (m)."""
+    key = goals_key(target, base_z, config)
+    tag = cell_tag(*xy)
+    path = cache_dir() / f"goals-{key}" / f"{tag}.npz"
+    return path.exists() and _read(path, key, tag, config) is not None
+
+
 #: Goals already loaded by this process: (key, tag) -> CellGoals (bounded LRU).
 _MEMO: OrderedDict[tuple[str, str], CellGoals] = OrderedDict()
 _MEMO_CELLS = 2048

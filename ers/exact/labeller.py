@@ -31,6 +31,7 @@ from ers.exact.capability import (
     CellGoals,
     cell_goals,
     cell_tag,
+    goals_cached,
     grasp_positions,
     seed_set,
     select_goals,
@@ -537,8 +538,9 @@ def empty_scene(scene: Scene) -> Scene:
 
 
 # --------------------------------------------------------------------------- processes
-#: (mode "bound", "scene" or "rescue" (cells known to be 0 without the rescue), scene
-#: JSON, config, cells, bound as [[iy, ix, mask], ...])
+#: (mode "bound", "scene", "rescue" (cells known to be 0 without the rescue) or "goals"
+#: (solve and cache the cells' grasp goals, plan nothing), scene JSON, config, cells,
+#: bound as [[iy, ix, mask], ...])
 Task = tuple[str, str, dict[str, Any], list[Cell], list[list[int]] | None]
 
 
@@ -554,6 +556,11 @@ def _chunk_worker(task: Task) -> CellLabels:
         for (iy, ix), m in zip(res.cells, res.mask, strict=True):
             write_bound(key, _cell_xy(scene.grid, iy, ix, pts), m)
         return res
+    if mode == "goals":
+        pts = scene.grid.points()
+        for iy, ix in cells:
+            cell_goals(scene.target, scene.base_z, _cell_xy(scene.grid, iy, ix, pts), config)
+        return CellLabels(cells=list(cells), cdgt=[0] * len(cells), mask=[0] * len(cells))
     bound = None if bound_rows is None else {(r[0], r[1]): r[2] for r in bound_rows}
     return label_cells(scene, cells, config=config, bound=bound, known_zero=mode == "rescue")
 
@@ -779,6 +786,34 @@ class ExactLabeller:
             res = self._run("bound", scene, missing, None, "empty scene")
             out.update(zip(res.cells, res.mask, strict=True))
         return out
+
+    def warm_goals(
+        self, target: Target, base_z: float, grid: Grid | None = None
+    ) -> tuple[int, int]:
+        """Solve and cache the grasp goals of every cell of ``grid`` (default: the default
+        grid) where the empty scene reaches something (its bound is not 0), over the
+        pool, so that later labels and verifications of any scene on that grid start
+        planning at once (a cell's goals take seconds of IK; labelling one scene solves
+        only the cells its obstacles leave free). Returns (cells solved now, cells that
+        were cached already); progress stage "grasp goals"."""
+        grid = grid or Grid()
+        pts = grid.points()
+        cells = [(iy, ix) for iy in range(grid.ny) for ix in range(grid.nx)]
+        bound = self.bound(target, base_z, grid, cells)
+        wanted = [c for c in cells if bound[c]]
+        missing = [
+            c
+            for c in wanted
+            if not goals_cached(target, base_z, _cell_xy(grid, *c, pts), self.config)
+        ]
+        if missing:
+            scene = Scene(target=target, obstacles=[], table=None, base_z=base_z, grid=grid)
+            step, self.cells_per_task = self.cells_per_task, 1  # seconds each: spread them
+            try:
+                self._run("goals", scene, missing, None, "grasp goals")
+            finally:
+                self.cells_per_task = step
+        return len(missing), len(wanted) - len(missing)
 
     def free_label(self, target: Target, base_z: float, grid: Grid) -> tuple[IntArray, IntArray]:
         """CDGT and mask (ny, nx) of the empty scene on ``grid`` (the bound)."""

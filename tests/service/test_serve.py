@@ -175,6 +175,80 @@ def test_kill_9_of_serve_leaves_no_orphan_and_a_second_serve_refuses(
     assert redis_pid(data) is None, "redis-server outlived a killed serve"
 
 
+def _ppid(pid: int) -> int | None:
+    try:
+        return int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1])
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+def _cmdline_pids(data: Path, marker: bytes) -> list[int]:
+    """PIDs of ``data``'s processes whose command line holds ``marker`` (NUL-separated)."""
+    out = []
+    for pid in _processes_with_data_dir(data):
+        try:
+            if marker in Path(f"/proc/{pid}/cmdline").read_bytes():
+                out.append(pid)
+        except OSError:
+            continue
+    return out
+
+
+def test_serve_solves_missing_goals_in_the_idle_class_and_the_solver_dies_with_it(
+    tmp_path: Path, model_template: Path, datasets_dir: Path
+):
+    import shutil
+
+    from ers.exact.config import cache_dir
+
+    data = tmp_path / "data"
+    shutil.copytree(model_template, data)
+    cache = tmp_path / "cache"  # a new machine's: every grasp goal is missing
+    port = free_port()
+    env = dict(os.environ)
+    env.pop("ERS_REDIS_URL", None)
+    env.update(
+        {
+            "ERS_DATA_DIR": str(data),
+            "ERS_DATASETS_DIR": str(datasets_dir),
+            "ERS_WARM_GOALS": "1",
+            "ERS_CACHE_DIR": str(cache),
+            "NUMBA_CACHE_DIR": str(cache_dir() / "numba"),  # compiled kernels: not the subject
+        }
+    )
+    cmd = [sys.executable, "-m", "service.cli", "--processes", "0", "--api-processes", "1"]
+    proc = subprocess.Popen(
+        [*cmd, "--port", str(port)],
+        cwd=REPO,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    try:
+        wait_ready(f"http://127.0.0.1:{port}", proc, 180)
+        deadline = time.monotonic() + 60
+        while not (warmers := _cmdline_pids(data, b"cache\0warm\0--idle")):
+            assert time.monotonic() < deadline, "no goal solver started"
+            time.sleep(0.2)
+        assert os.sched_getscheduler(warmers[0]) == os.SCHED_IDLE
+        deadline = time.monotonic() + 120
+        while not list(cache.glob("goals-*/*.npz")):
+            assert time.monotonic() < deadline, (data / "warm-goals.log").read_text()
+            time.sleep(0.5)
+        assert _cmdline_pids(data, b"cache\0warm\0--idle"), "stopped after one cell"
+        children = [p for p in _processes_with_data_dir(data) if _ppid(p) == warmers[0]]
+        assert children, "the solver's process pool"
+        assert all(os.sched_getscheduler(p) == os.SCHED_IDLE for p in children)
+    finally:
+        os.kill(proc.pid, signal.SIGKILL)  # serve alone: its children must follow by themselves
+        proc.wait(timeout=30)
+    deadline = time.monotonic() + 10.0
+    while _processes_with_data_dir(data) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert _processes_with_data_dir(data) == [], "the goal solver outlived a killed serve"
+
+
 def _wait_label(url: str, label_id: str, timeout_s: float = 180) -> dict:
     deadline = time.monotonic() + timeout_s
     while True:
