@@ -78,7 +78,8 @@ def planning_bounds(start: FloatArray) -> tuple[FloatArray, FloatArray]:
 def grasp_positions(target: Target, standoff_m: float) -> FloatArray:
     """End-effector origin of each direction's grasp pose, world frame (17, 3), m."""
     grasp = np.array([0.0, 0.0, target.height / 2.0])
-    return grasp[None, :] - standoff_m * APPROACH_DIRECTIONS
+    out: FloatArray = grasp[None, :] - standoff_m * APPROACH_DIRECTIONS
+    return out
 
 
 def seed_set(n: int, rng_seed: int) -> FloatArray:

@@ -424,7 +424,7 @@ def _rotation_log(r: FloatArray) -> FloatArray:
     cos_t = 0.5 * (r[0, 0] + r[1, 1] + r[2, 2] - 1.0)
     theta = np.arctan2(sin_t, cos_t)
     # Regular case: v = sin(theta) * axis.
-    out = v * np.where(sin_t > 1e-12, theta / np.maximum(sin_t, 1e-300), 1.0)
+    out: FloatArray = v * np.where(sin_t > 1e-12, theta / np.maximum(sin_t, 1e-300), 1.0)
     # Near theta = pi, sin(theta) is too small to carry the axis; take it from the symmetric
     # part instead: (R + R^T)/2 + I = 2 cos^2(theta/2) I + 2 sin^2(theta/2) axis axis^T.
     near_pi = np.flatnonzero((cos_t < 0.0) & (sin_t < 1e-6))
@@ -646,4 +646,5 @@ def random_seeds(n: int, rng: np.random.Generator) -> FloatArray:
     """
     lo = np.where(CONTINUOUS, -_PI, LOWER)
     hi = np.where(CONTINUOUS, _PI, UPPER)
-    return lo + (hi - lo) * rng.random((n, 6))
+    q: FloatArray = lo + (hi - lo) * rng.random((n, 6))
+    return q
