@@ -7,7 +7,6 @@ bad input; no stack trace is printed for an error the user can fix.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
@@ -112,10 +111,7 @@ EMPTY_LABEL = Path("datasets/empty/scene-0000.json")
 
 def _prime_bound(lab: Any) -> None:
     """Prime the labeller's empty-scene bound from the committed label, when it matches."""
-    from ers.exact import LabelResult
-
-    if EMPTY_LABEL.exists():
-        lab.prime_bound(LabelResult.from_json(json.loads(EMPTY_LABEL.read_text())))
+    lab.prime_bound_file(EMPTY_LABEL)
 
 
 def run_label(scene: Any, args: argparse.Namespace) -> Any:
@@ -134,7 +130,7 @@ def run_label(scene: Any, args: argparse.Namespace) -> Any:
 
 def cmd_cache_warm(args: argparse.Namespace) -> int:
     """Solve the grasp goals of every cell a label or verification on the grid can need."""
-    from ers.exact import ExactLabeller, LabelResult
+    from ers.exact import EMPTY_LABEL_NAME, ExactLabeller
     from ers.scene import load_scene, parse_scene
 
     if args.idle:
@@ -143,15 +139,14 @@ def cmd_cache_warm(args: argparse.Namespace) -> int:
         idle_priority()  # the pool's processes inherit it
     scene = load_scene(Path(args.scene)) if args.scene else parse_scene(EXAMPLE_SCENE)
     scene = _scene_with_grid(scene, args)
-    empty = Path(args.datasets) / "empty" / "scene-0000.json"
+    empty = Path(args.datasets) / EMPTY_LABEL_NAME
     progress = _Progress(not args.quiet)
     t0 = time.perf_counter()
     try:
         with ExactLabeller(
             _planner_config(args), processes=args.processes, progress=progress
         ) as lab:
-            if empty.exists():
-                lab.prime_bound(LabelResult.from_json(json.loads(empty.read_text())))
+            lab.prime_bound_file(empty)
             solved, cached = lab.warm_goals(scene.target, scene.base_z, scene.grid)
     finally:
         progress.close()

@@ -97,7 +97,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             size=lambda e: int(e.ers.nbytes + e.std.nbytes) + 256,
         ),
         verifier=Verifier(
-            settings.verify_processes, settings.verify_timeout_s, warm=settings.verify_warm
+            settings.verify_processes,
+            settings.verify_timeout_s,
+            warm=settings.verify_warm,
+            empty_label=settings.empty_label_path(),
         ),
         cursors=CursorCodec(settings.data_dir / "cursor.key"),
         spare=SpareCore(settings.spare_core),

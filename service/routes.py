@@ -390,7 +390,7 @@ def _estimate(state: ServiceState, body: EstimateRequest, png: bool) -> Response
         doc,
         scene,
         verify_k,
-        state.verifier,
+        state.verifier.for_request(),
         with_paths=bool(body.verify and body.verify.paths),
         current_xy=body.current_position,
         top_k=body.top_k,

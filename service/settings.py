@@ -157,5 +157,14 @@ class Settings(CoreSettings):
     def redis_dir(self) -> Path:
         return self.data_dir / "redis"
 
+    def empty_label_path(self) -> Path | None:
+        """The committed empty-scene label of ``datasets_dir`` (it primes the labeller's
+        bound on a new ``ERS_CACHE_DIR``), or None without datasets."""
+        if self.datasets_dir is None:
+            return None
+        from ers.exact.config import EMPTY_LABEL_NAME
+
+        return self.datasets_dir / EMPTY_LABEL_NAME
+
     def redis_url_value(self) -> str | None:
         return None if self.redis_url is None else self.redis_url.get_secret_value()

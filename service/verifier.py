@@ -16,12 +16,15 @@ behind it.
 
 from __future__ import annotations
 
+import functools
 import logging
 import os
 import threading
 import time
+from collections.abc import Callable
 from concurrent.futures import BrokenExecutor, ProcessPoolExecutor
 from concurrent.futures import TimeoutError as FutureTimeout
+from pathlib import Path
 from typing import Any
 
 from ers.scene import Scene
@@ -35,15 +38,28 @@ CLOSE_TIMEOUT_S = 10.0
 WARM_READY_CAP_S = 120.0
 
 _labeller: Any = None
+_empty_label: Path | None = None
 
 
-def _init(parent_pid: int, warm: bool) -> None:  # pragma: no cover - in the pool's process
+def _init(parent_pid: int, warm: bool, empty_label: str | None) -> None:  # pragma: no cover
+    """In the pool's process, first."""
+    global _empty_label
     from ers.proc import exit_when_orphaned, idle_priority
 
     idle_priority()
     exit_when_orphaned(parent_pid)  # an API process killed outright leaves no planner behind
+    _empty_label = Path(empty_label) if empty_label else None
     if warm:
         _warm_up()
+
+
+def _make_labeller() -> Any:  # pragma: no cover - in the pool's process
+    """The process's labeller: the bound primed from the committed empty-scene label the
+    first time a cell's bound is missing (a new ``ERS_CACHE_DIR``), never planned with
+    the strongest search of all 400 cells, which took one process tens of minutes."""
+    from ers.exact import ExactLabeller
+
+    return ExactLabeller(processes=1, empty_label_file=_empty_label)
 
 
 def _warm_up() -> None:  # pragma: no cover - runs in the pool's process
@@ -52,18 +68,19 @@ def _warm_up() -> None:  # pragma: no cover - runs in the pool's process
     at idle priority, which a first verification would otherwise spend, on both cores,
     while the API's plain estimates wait)."""
     global _labeller
-    from ers.exact import ExactLabeller
     from ers.scene import EXAMPLE_SCENE
     from ers.scene.model import parse_scene
 
     t0 = time.perf_counter()
     try:
-        _labeller = ExactLabeller(processes=1)
+        _labeller = _make_labeller()
         scene = parse_scene(EXAMPLE_SCENE)
-        cells = [(j, i) for j in range(scene.grid.ny) for i in range(scene.grid.nx)]
-        bound = _labeller.bound(scene.target, scene.base_z, scene.grid, cells)
-        best = max(cells, key=lambda c: bin(int(bound[c])).count("1"))
-        _labeller.verify(scene, [best])
+        grid = scene.grid
+        cells = [(j, i) for j in range(grid.ny) for i in range(grid.nx)]
+        # only cached bounds: the warm-up must not plan the bound of cells it skips
+        bound = _labeller.cached_bound(scene.target, scene.base_z, grid, cells)
+        best = max(bound, key=lambda c: int(bound[c]).bit_count(), default=None)
+        _labeller.verify(scene, [best or (grid.ny // 2, grid.nx // 2)])
     except Exception:  # noqa: BLE001 - a failed warm-up leaves the lazy path to try again
         logger.exception("verification warm-up failed; the first verification will load")
         _labeller = None
@@ -71,23 +88,39 @@ def _warm_up() -> None:  # pragma: no cover - runs in the pool's process
     logger.info("verification process %d warm in %.1f s", os.getpid(), time.perf_counter() - t0)
 
 
-def _verify(scene_json: str, cells: list[tuple[int, int]], with_paths: bool) -> Any:
-    """In the pool's process: the exact entries of ``cells`` and the normaliser."""
+def _verify(
+    scene_json: str, cells: list[tuple[int, int]], with_paths: bool, deadline: float
+) -> Any:
+    """In the pool's process: the exact entries of ``cells`` and the normaliser. Past
+    ``deadline`` (``time.time()``, s: the request was already answered 503) it starts no
+    further cell, so that work nobody waits for does not queue ahead of new requests:
+    before, one verification over the deadline on a new machine left its cells running,
+    the next queued behind them and timed out too, and every verification for 6 minutes
+    answered 503."""
     global _labeller
-    from ers.exact import ExactLabeller
-
+    if time.time() > deadline:
+        return [], 0
     if _labeller is None:
-        _labeller = ExactLabeller(processes=1)
-    return _labeller.verify(Scene.model_validate_json(scene_json), cells, with_paths=with_paths)
+        _labeller = _make_labeller()
+    scene = Scene.model_validate_json(scene_json)
+    return _labeller.verify(scene, cells, with_paths=with_paths, deadline=deadline)
 
 
 class Verifier:
     """Callable ``(scene, cells, with_paths) -> (entries, normaliser)`` over the pool."""
 
-    def __init__(self, processes: int, timeout_s: float, *, warm: bool = False) -> None:
+    def __init__(
+        self,
+        processes: int,
+        timeout_s: float,
+        *,
+        warm: bool = False,
+        empty_label: Path | None = None,
+    ) -> None:
         self.processes = processes
         self.timeout_s = timeout_s
         self.warm = warm
+        self.empty_label = empty_label
         self._started: list[Any] = []  # futures of start(): done once each process is up
         self._started_at: float | None = None
         self._pool: ProcessPoolExecutor | None = None
@@ -102,7 +135,11 @@ class Verifier:
                     max_workers=self.processes,
                     mp_context=mp.get_context("spawn"),
                     initializer=_init,
-                    initargs=(os.getpid(), self.warm),
+                    initargs=(
+                        os.getpid(),
+                        self.warm,
+                        None if self.empty_label is None else str(self.empty_label),
+                    ),
                 )
             return self._pool
 
@@ -133,31 +170,51 @@ class Verifier:
             return f"ok ({done} of {n} verification processes warm after {waited:.0f} s)"
         return f"warming up ({done} of {len(self._started)} verification processes ready)"
 
+    def for_request(self) -> Callable[..., tuple[list[dict[str, Any]], int]]:
+        """This verifier with one deadline, ``timeout_s`` from now, for every round of
+        candidates one request verifies (up to 3, when the first are all 0)."""
+        return functools.partial(self, deadline=time.monotonic() + self.timeout_s)
+
     def __call__(
-        self, scene: Scene, cells: list[tuple[int, int]], with_paths: bool
+        self,
+        scene: Scene,
+        cells: list[tuple[int, int]],
+        with_paths: bool,
+        *,
+        deadline: float | None = None,
     ) -> tuple[list[dict[str, Any]], int]:
+        """The exact entries of ``cells`` and the normaliser; Unavailable (503) past
+        ``deadline`` (``time.monotonic()``; default ``timeout_s`` from now)."""
         if self.processes == 0:
             raise Unavailable("exact verification is turned off (ERS_VERIFY_PROCESSES=0)")
         pool = self._get_pool()
         # the cells split over the pool's processes: one request uses every core it has
         parts = [cells[i :: self.processes] for i in range(min(self.processes, len(cells)))]
-        deadline = time.monotonic() + self.timeout_s
+        if deadline is None:
+            deadline = time.monotonic() + self.timeout_s
+        wall_deadline = time.time() + (deadline - time.monotonic())  # the processes' clock
+        late = Unavailable(
+            f"exact verification did not finish within {self.timeout_s:.0f} s; retry, or "
+            "ask for fewer candidates (verify.top_k)"
+        )
+        scene_json = scene.model_dump_json()
         try:
             futs = [
-                pool.submit(_verify, scene.model_dump_json(), part, with_paths) for part in parts
+                pool.submit(_verify, scene_json, part, with_paths, wall_deadline) for part in parts
             ]
             results = [f.result(timeout=max(0.0, deadline - time.monotonic())) for f in futs]
         except FutureTimeout:
-            raise Unavailable(
-                f"exact verification did not finish within {self.timeout_s:.0f} s; retry, or "
-                "ask for fewer candidates (verify.top_k)"
-            ) from None
+            for f in futs:
+                f.cancel()  # those not started yet
+            raise late from None
         except BrokenExecutor:
             logger.error("a verification process died; starting new ones")
             with self._lock:
                 self._pool = None
             raise Unavailable("the exact verification process died; retry") from None
         by_cell = {(e["row"], e["col"]): e for entries, _ in results for e in entries}
+        if len(by_cell) < len(cells):  # a process stopped at the deadline
+            raise late
         return [by_cell[(int(r), int(c))] for r, c in cells], int(results[0][1])
 
     def close(self) -> None:

@@ -515,3 +515,36 @@ def test_a_label_without_the_rescue_is_upgraded_to_the_label_with_it() -> None:
         up.provenance["rescued_from"]["labeller_version"] == before.provenance["labeller_version"]
     )
     assert up.provenance["stats"]["cell_rescue_successes"] >= 1
+
+
+def test_a_new_cache_dir_primes_the_bound_from_the_committed_empty_label(
+    tmp_path: object, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    """A new ``ERS_CACHE_DIR`` (a new machine, a verification process of ``ers serve``):
+    the bound comes from ``datasets/empty``, not from planning 400 cells with the
+    strongest search; a labeller without the file plans nothing in ``cached_bound``."""
+    from pathlib import Path
+
+    from service.settings import Settings
+
+    monkeypatch.setenv("ERS_CACHE_DIR", str(tmp_path))
+    empty = Settings().empty_label_path()
+    assert empty is not None and empty.is_file(), empty
+    committed = LabelResult.from_json(json.loads(empty.read_text()))
+    scene = Scene()
+    cells = [(iy, ix) for iy in range(scene.grid.ny) for ix in range(scene.grid.nx)]
+    with ExactLabeller(processes=1) as plain:
+        assert plain.cached_bound(scene.target, scene.base_z, scene.grid, cells) == {}
+    with ExactLabeller(processes=1, empty_label_file=empty) as lab:
+        got = lab.cached_bound(scene.target, scene.base_z, scene.grid, cells)
+    # every cell a base can stand on, with the committed label's mask
+    assert len(got) > 300 and sum(bool(m) for m in got.values()) > 150
+    assert all(m == committed.mask[iy][ix] for (iy, ix), m in got.items())
+    assert len(list(Path(str(tmp_path)).glob("bound-*/*.json"))) == len(got)
+    # a damaged file primes nothing, says so, and is not planned around either
+    bad = Path(str(tmp_path)) / "bad.json"
+    bad.write_text('{"scene": ')
+    monkeypatch.setenv("ERS_CACHE_DIR", str(Path(str(tmp_path)) / "other"))
+    with caplog.at_level("WARNING"), ExactLabeller(processes=1, empty_label_file=bad) as lab:
+        assert lab.cached_bound(scene.target, scene.base_z, scene.grid, cells) == {}
+    assert "not used to prime the bound" in caplog.text

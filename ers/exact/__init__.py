@@ -18,7 +18,7 @@ from ers.exact.capability import (
     planning_bounds,
     start_configuration,
 )
-from ers.exact.config import LABELLER_VERSION, PlannerConfig, cache_dir
+from ers.exact.config import EMPTY_LABEL_NAME, LABELLER_VERSION, PlannerConfig, cache_dir
 from ers.exact.labeller import (
     CellLabels,
     ExactLabeller,
@@ -35,6 +35,7 @@ from ers.exact.labeller import (
 from ers.exact.planning import CellPlanner, PlanStats, problem_seed, rrt_connect
 
 __all__ = [
+    "EMPTY_LABEL_NAME",
     "LABELLER_VERSION",
     "CellGoals",
     "CellLabels",

@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import logging
 import multiprocessing as mp
 import os
 import time
@@ -38,7 +39,13 @@ from ers.exact.capability import (
     solve_directions,
     start_configuration,
 )
-from ers.exact.config import BOUND_VERSION, LABELLER_VERSION, PlannerConfig, cache_dir, digest
+from ers.exact.config import (
+    BOUND_VERSION,
+    LABELLER_VERSION,
+    PlannerConfig,
+    cache_dir,
+    digest,
+)
 from ers.exact.planning import CellPlanner, JointPath, PlanStats, problem_seed
 from ers.fileio import atomic_write_bytes
 from ers.robot import arm
@@ -46,6 +53,8 @@ from ers.robot.hand import HandTable
 from ers.scene import Grid, Scene, Target
 from ers.scene.directions import APPROACH_DIRECTIONS, FULL_MASK, N_DIRECTIONS
 from ers.scene.masks import base_infeasible, zero_cells
+
+logger = logging.getLogger(__name__)
 
 IntArray = npt.NDArray[np.int64]
 #: Scene-search goals closer than this in every joint to each other or to a cached goal
@@ -417,9 +426,12 @@ def verify_cells(
     config: PlannerConfig,
     bound: dict[Cell, int],
     with_paths: bool = False,
+    deadline: float | None = None,
 ) -> list[dict[str, Any]]:
     """The exact CDGT and mask of a few cells of ``scene.grid``, as ``ers label`` gives
     them (same planner, configuration, bound and per-cell seeds), in this process.
+    Past ``deadline`` (``time.time()``, s) no further cell is started: the list then
+    holds the cells done, in order, and is shorter than ``cells``.
 
     Each entry: ``row``, ``col``, ``cdgt``, ``mask``, ``directions_reached`` and, with
     ``with_paths``, ``paths``: per reached direction (as a string key) the joint-space
@@ -437,6 +449,8 @@ def verify_cells(
     skip = zero_cells(scene, xy)
     out: list[dict[str, Any]] = []
     for n, (iy, ix) in enumerate(cells):
+        if deadline is not None and time.time() > deadline:
+            break
         allowed = int(bound[(iy, ix)])
         paths: dict[int, JointPath] = {}
         if not skip[n] and allowed:
@@ -708,8 +722,14 @@ class ExactLabeller:
         processes: int | None = None,
         progress: ProgressFn | None = None,
         cells_per_task: int = 4,
+        empty_label_file: Path | None = None,
     ) -> None:
         self.config = config or PlannerConfig()
+        #: A committed empty-scene label (``datasets/empty/scene-0000.json``): the first
+        #: time a cell's bound is not cached, the bound is primed from it (when it was
+        #: made with this configuration) instead of planned with the strongest search.
+        self.empty_label_file = empty_label_file
+        self._primed = False
         self.processes = default_processes() if processes is None else int(processes)
         if not 1 <= self.processes <= 256:
             raise PlanningError(f"processes must be 1..256, got {self.processes}")
@@ -766,21 +786,32 @@ class ExactLabeller:
         return total
 
     # ------------------------------------------------------------------ the bound
+    def cached_bound(
+        self, target: Target, base_z: float, grid: Grid, cells: Sequence[Cell]
+    ) -> dict[Cell, int]:
+        """The empty-scene mask of those ``cells`` whose bound is cached (after priming
+        from :attr:`empty_label_file`, once, when some are not); plans nothing."""
+        key = bound_key(target, base_z, self.config)
+        pts = grid.points()
+
+        def read() -> dict[Cell, int]:
+            found = {(iy, ix): read_bound(key, _cell_xy(grid, iy, ix, pts)) for iy, ix in cells}
+            return {c: m for c, m in found.items() if m is not None}
+
+        out = read()
+        if len(out) < len(cells) and self.empty_label_file is not None and not self._primed:
+            self._primed = True
+            if self.prime_bound_file(self.empty_label_file):
+                out = read()
+        return out
+
     def bound(
         self, target: Target, base_z: float, grid: Grid, cells: Sequence[Cell]
     ) -> dict[Cell, int]:
         """The empty-scene mask of each cell (cached per cell; missing cells are planned
         with the strongest search, over the pool)."""
-        key = bound_key(target, base_z, self.config)
-        out: dict[Cell, int] = {}
-        missing: list[Cell] = []
-        pts = grid.points()
-        for iy, ix in cells:
-            m = read_bound(key, _cell_xy(grid, iy, ix, pts))
-            if m is None:
-                missing.append((iy, ix))
-            else:
-                out[(iy, ix)] = m
+        out = self.cached_bound(target, base_z, grid, cells)
+        missing = [c for c in cells if c not in out]
         if missing:
             scene = Scene(target=target, obstacles=[], table=None, base_z=base_z, grid=grid)
             res = self._run("bound", scene, missing, None, "empty scene")
@@ -800,7 +831,9 @@ class ExactLabeller:
         pts = grid.points()
         cells = [(iy, ix) for iy in range(grid.ny) for ix in range(grid.nx)]
         bound = self.bound(target, base_z, grid, cells)
-        wanted = [c for c in cells if bound[c]]
+        # the cells that reach most first: they are the ones estimates recommend, so a
+        # verification on a new machine finds its candidates' goals solved soonest
+        wanted = sorted((c for c in cells if bound[c]), key=lambda c: -int(bound[c]).bit_count())
         missing = [
             c
             for c in wanted
@@ -874,15 +907,37 @@ class ExactLabeller:
                     n += 1
         return n
 
+    def prime_bound_file(self, path: Path) -> int:
+        """:meth:`prime_bound` from a label file; 0 (and a warning when it exists but
+        cannot be read) when there is nothing to prime from."""
+        try:
+            label = LabelResult.from_json(json.loads(Path(path).read_text()))
+        except FileNotFoundError:
+            return 0
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            logger.warning("empty-scene label %s not used to prime the bound: %s", path, e)
+            return 0
+        return self.prime_bound(label)
+
     # ------------------------------------------------------------------ labelling
     def verify(
-        self, scene: Scene, cells: Sequence[Cell], *, with_paths: bool = False
+        self,
+        scene: Scene,
+        cells: Sequence[Cell],
+        *,
+        with_paths: bool = False,
+        deadline: float | None = None,
     ) -> tuple[list[dict[str, Any]], int]:
         """:func:`verify_cells` of ``cells`` in this process (the bound from the cache)
         and the normaliser, so ``cdgt / normaliser`` is each cell's exact ERS."""
         bound = self.bound(scene.target, scene.base_z, scene.grid, list(cells))
         entries = verify_cells(
-            scene, list(cells), config=self.config, bound=bound, with_paths=with_paths
+            scene,
+            list(cells),
+            config=self.config,
+            bound=bound,
+            with_paths=with_paths,
+            deadline=deadline,
         )
         return entries, self.normaliser(scene.target, scene.base_z)
 

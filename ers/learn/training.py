@@ -25,14 +25,17 @@ from ers.estimate.estimator import (
     ErsEstimator,
     FreeMap,
 )
-from ers.exact import LABELLER_VERSION, ExactLabeller, LabelResult, PlannerConfig
+from ers.exact import (
+    EMPTY_LABEL_NAME,
+    LABELLER_VERSION,
+    ExactLabeller,
+    LabelResult,
+    PlannerConfig,
+)
 from ers.fileio import atomic_write_json
 from ers.learn.datasets import dataset_digest, load_dataset
 from ers.learn.evaluation import evaluate, not_worse
 from ers.scene import Grid, Scene, Target
-
-#: Where the committed empty-scene label lives, relative to a dataset root.
-EMPTY_LABEL_NAME = "empty/scene-0000.json"
 
 #: IK goals behind the ``goal_ers`` feature: a light capability map (8 rolls, 4 seeds, no
 #: repair tier) that the feature's first ``GOALS_KEPT`` goals per direction come from; it

@@ -156,3 +156,38 @@ def test_a_warm_pool_has_loaded_the_planner_before_the_first_verification(
     finally:
         warm.close()
         cold.close()
+
+
+def test_a_verification_past_its_deadline_frees_the_pool_for_the_next() -> None:
+    """A verification answered 503 at its deadline stops planning there: the next
+    request does not queue behind cells no one waits for. (On a new machine every
+    verification timed out for 6 minutes, each behind the last one's leftovers.)"""
+    import os
+    import time
+
+    from ers.scene.generator import random_scene
+    from service.errors import Unavailable
+    from service.verifier import Verifier
+
+    scene = random_scene(9, 4242)
+    cells = [(iy, ix) for iy in range(scene.grid.ny) for ix in range(scene.grid.nx)]
+    v = Verifier(1, 1.0, warm=True)
+    try:
+        v.start()
+        deadline = time.monotonic() + 120
+        while not str(v.readiness()).startswith("ok") and time.monotonic() < deadline:
+            time.sleep(0.1)
+        with pytest.raises(Unavailable, match="did not finish within 1 s"):
+            v(scene, cells, True)
+        t0 = time.perf_counter()
+        assert v._pool is not None and v._pool.submit(os.getpid).result(60) > 0
+        idle_after_s = time.perf_counter() - t0
+        v.timeout_s = 300.0
+        t0 = time.perf_counter()
+        entries, _ = v(scene, cells, True)
+        whole_s = time.perf_counter() - t0
+        assert [(e["row"], e["col"]) for e in entries] == cells
+        # the abandoned request had about whole_s - 1 s of planning left
+        assert idle_after_s < 0.25 * whole_s, (idle_after_s, whole_s)
+    finally:
+        v.close()
