@@ -7,7 +7,9 @@ Starts ``ers serve`` (2 API processes, no labelling workers, verification off) o
 loopback port with ``--data-dir`` as ``ERS_DATA_DIR``, then, per round and mode, runs
 plain estimates from 4 clients at 10 req/s each (``bench/verify.py``'s clients, every
 request computed) for ``--duration-s`` while 2 CPU burners (numpy sorts) run beside it:
-``none`` (no burner), a nice value (``5``, ``19``), ``idle`` (``SCHED_IDLE``). Prints
+``none`` (no burner), a nice value (``5``, ``19``), ``idle`` (``SCHED_IDLE``, in the
+session of ``ers serve``, as its verification processes), ``idle-session`` (idle, in a
+session of its own weighted at nice 19, as its background goal solver). Prints
 p50 / p99 per mode. If the p99 depends on the burners' priority, the scheduler is what
 slows the estimates; if it does not, shared caches or memory are. Run it a few times:
 one 20 s phase has only 800 requests, so the p99 is its 8 slowest.
@@ -33,7 +35,11 @@ REPO = Path(__file__).resolve().parent.parent
 BURNER = """
 import os, sys
 mode = sys.argv[1]
-if mode == "idle":
+if mode == "idle-session":
+    from ers.proc import idle_priority, lead_background_session
+    lead_background_session(19)
+    idle_priority()
+elif mode == "idle":
     os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
 else:
     os.nice(int(mode))
@@ -54,8 +60,10 @@ def main() -> int:
     args = ap.parse_args()
     modes = args.modes.split(",")
     for mode in modes:
-        if mode not in ("none", "idle") and not (mode.isdigit() and 0 <= int(mode) <= 19):
-            ap.error(f"--modes: {mode!r} is not none, idle or a nice value 0..19")
+        if mode not in ("none", "idle", "idle-session") and not (
+            mode.isdigit() and 0 <= int(mode) <= 19
+        ):
+            ap.error(f"--modes: {mode!r} is not none, idle, idle-session or a nice 0..19")
 
     log = args.data_dir / "cpu_neighbours.log"
     off = {"ERS_VERIFY_PROCESSES": "0"}
@@ -67,7 +75,8 @@ def main() -> int:
                 burners = []
                 if mode != "none":
                     burners = [
-                        subprocess.Popen([sys.executable, "-c", BURNER, mode]) for _ in range(2)
+                        subprocess.Popen([sys.executable, "-c", BURNER, mode], cwd=REPO)
+                        for _ in range(2)
                     ]
                     time.sleep(1.0)
                 try:
@@ -76,7 +85,7 @@ def main() -> int:
                     for b in burners:
                         b.kill()
                         b.wait()
-                print(f"  burners {mode:>4}: {bench_verify._pcts(lat)}", flush=True)
+                print(f"  burners {mode:>12}: {bench_verify._pcts(lat)}", flush=True)
     return 0
 
 

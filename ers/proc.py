@@ -72,6 +72,19 @@ def exit_when_orphaned(parent_pid: int, interval_s: float = 1.0) -> None:
     threading.Thread(target=watch, name="ers-orphan-watch", daemon=True).start()
 
 
+def lead_background_session(nice: int) -> None:
+    """Make this process the leader of a new session whose CPU weight is that of
+    ``nice`` under autogroup scheduling (see :func:`call_in_background_session`); where
+    there are no autogroups only the session is new. Children inherit both."""
+    os.setsid()
+    if sys.platform.startswith("linux"):
+        try:
+            with open("/proc/self/autogroup", "w") as f:
+                f.write(str(int(nice)))
+        except OSError:
+            pass
+
+
 def call_in_background_session(fn: Callable[[], T], nice: int = 10) -> T:
     """Return ``fn()``, computed in a forked child that leads a session of its own whose
     CPU weight is that of ``nice`` (Linux), for long CPU-bound work that must not slow
@@ -96,13 +109,7 @@ def call_in_background_session(fn: Callable[[], T], nice: int = 10) -> T:
 
     def child() -> None:  # pragma: no cover - runs in the forked child
         receiver.close()
-        os.setsid()
-        if sys.platform.startswith("linux"):
-            try:
-                with open("/proc/self/autogroup", "w") as f:
-                    f.write(str(int(nice)))
-            except OSError:
-                pass
+        lead_background_session(nice)
         current = os.getpriority(os.PRIO_PROCESS, 0)
         if current < nice:
             os.nice(nice - current)

@@ -33,11 +33,13 @@ from types import FrameType
 from pydantic import SecretStr
 
 from ers.errors import ErsError
-from ers.proc import die_with_parent, idle_priority
+from ers.proc import die_with_parent, idle_priority, lead_background_session
 from service.settings import Settings
 
 #: How long workers get to finish their current job on shutdown before they are killed (s).
 WORKER_STOP_TIMEOUT_S = 30.0
+#: CPU weight (a nice value) of the background goal solver's own session.
+WARM_SESSION_NICE = 19
 #: How long an idle keep-alive connection stays open (s). uvicorn's default, 5 s, races
 #: with busy clients: one that sends its next request just as the server closes the
 #: connection gets a reset (seen under load on 2 cores in bench/load.py).
@@ -138,9 +140,12 @@ def _start_workers(processes: int, redis_url: str, settings: Settings) -> subpro
 
 
 def _start_goal_warmer(settings: Settings) -> subprocess.Popen[bytes]:
-    """``ers cache warm --idle`` of the default grid, in serve's own session (the idle
-    class yields to the API processes of the same session; a session of its own would get
-    an equal share of the CPU under autogroup scheduling), its output in the data dir."""
+    """``ers cache warm --idle`` of the default grid, its output in the data dir, in a
+    session of its own weighted at nice 19 and in the idle class: under autogroup
+    scheduling it then yields to serve's whole session, the verification processes too
+    (idle themselves: in serve's session the two shared the cores equally, and a new
+    machine's first verifications took 21 s at the median instead of 9 s), and within
+    its session to anything else."""
     datasets = settings.datasets_dir or Path("datasets")
     log = open(settings.data_dir / "warm-goals.log", "wb")  # noqa: SIM115 - the child's
     parent = os.getpid()
@@ -167,6 +172,7 @@ def _start_goal_warmer(settings: Settings) -> subprocess.Popen[bytes]:
 
 def _idle_child(parent: int) -> None:
     die_with_parent(signal.SIGTERM, parent)
+    lead_background_session(WARM_SESSION_NICE)
     idle_priority()
 
 

@@ -232,6 +232,12 @@ def test_serve_solves_missing_goals_in_the_idle_class_and_the_solver_dies_with_i
             assert time.monotonic() < deadline, "no goal solver started"
             time.sleep(0.2)
         assert os.sched_getscheduler(warmers[0]) == os.SCHED_IDLE
+        # in a session of its own, weighted at nice 19: it yields to serve's whole
+        # session, the (idle) verification processes included
+        assert os.getsid(warmers[0]) == warmers[0] != os.getsid(proc.pid)
+        autogroup = Path(f"/proc/{warmers[0]}/autogroup")
+        if autogroup.exists():
+            assert autogroup.read_text().split()[-1] == "19", autogroup.read_text()
         deadline = time.monotonic() + 120
         while not list(cache.glob("goals-*/*.npz")):
             assert time.monotonic() < deadline, (data / "warm-goals.log").read_text()
