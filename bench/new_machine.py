@@ -10,9 +10,10 @@ missing, not the compilation) and the model store of ``DIR`` (``DIR/models``, e.
 bench copies it, the original is not touched). Then, every ``--every-s`` seconds for
 ``--minutes``, one ``verify.top_k = 5`` request of a new random scene (1-9 obstacles),
 and prints per minute the median and the slowest verification and how many of the default
-grid's grasp goal files the cache holds. ``--warm-goals 0`` turns ``ers serve``'s
-background solver off (``ERS_WARM_GOALS``): each verification then solves the goals of
-the cells it plans.
+grid's grasp goal files the cache holds. A verification that misses the service's deadline
+(``ERS_VERIFY_TIMEOUT_S``, 30 s) is answered 503: it is counted, with its time.
+``--warm-goals 0`` turns ``ers serve``'s background solver off (``ERS_WARM_GOALS``): each
+verification then solves the goals of the cells it plans.
 """
 
 from __future__ import annotations
@@ -60,6 +61,7 @@ def main() -> int:
             print(f"ers serve ready on {url}, empty goal cache, ERS_WARM_GOALS={args.warm_goals}")
             t0 = time.monotonic()
             by_minute: dict[int, list[float]] = {}
+            refused: dict[int, int] = {}
             i = 0
             with httpx.Client(base_url=url, timeout=180) as c:
                 while (now := time.monotonic() - t0) < 60 * args.minutes:
@@ -67,13 +69,18 @@ def main() -> int:
                     i += 1
                     s0 = time.perf_counter()
                     r = c.post("/v1/estimate", json={**scene, "verify": {"top_k": 5}})
-                    r.raise_for_status()
                     by_minute.setdefault(int(now // 60), []).append(time.perf_counter() - s0)
+                    if r.status_code == 503:  # the verification deadline (verify_timeout_s)
+                        refused[int(now // 60)] = refused.get(int(now // 60), 0) + 1
+                        print(f"  minute {int(now // 60)}: 503, {r.json()['detail']}")
+                    else:
+                        r.raise_for_status()
                     time.sleep(max(0.0, t0 + i * args.every_s - time.monotonic()))
             files = {d.name: len(list(d.glob("*.npz"))) for d in sorted(cache.glob("goals-*"))}
-            print("minute  verifications  median s  slowest s")
+            print("minute  verifications  503s  median s  slowest s")
             for m, ts in sorted(by_minute.items()):
-                print(f"{m:6d}  {len(ts):13d}  {statistics.median(ts):8.2f}  {max(ts):9.2f}")
+                med, worst = statistics.median(ts), max(ts)
+                print(f"{m:6d}  {len(ts):13d}  {refused.get(m, 0):4d}  {med:8.2f}  {worst:9.2f}")
             print(f"grasp goal files in the cache at the end, per cache key: {files}")
         return 0
     finally:
