@@ -161,8 +161,8 @@ def test_a_warm_pool_has_loaded_the_planner_before_the_first_verification(
 def test_a_verification_past_its_deadline_frees_the_pool_for_the_next() -> None:
     """A verification answered 503 at its deadline stops planning there: the next
     request does not queue behind cells no one waits for. (On a new machine every
-    verification timed out for 6 minutes, each behind the last one's leftovers.)"""
-    import os
+    verification timed out for 6 minutes, each behind the last one's leftovers.)
+    Independent of how warm the goal cache is: CI starts with an empty one."""
     import time
 
     from ers.scene.generator import random_scene
@@ -171,23 +171,18 @@ def test_a_verification_past_its_deadline_frees_the_pool_for_the_next() -> None:
 
     scene = random_scene(9, 4242)
     cells = [(iy, ix) for iy in range(scene.grid.ny) for ix in range(scene.grid.nx)]
-    v = Verifier(1, 1.0, warm=True)
+    # in a process: past the deadline no further cell starts; what is done is a prefix
+    with ExactLabeller(processes=1) as lab:
+        entries, _ = lab.verify(scene, cells, deadline=time.time() + 1.0)
+        assert 0 < len(entries) < len(cells)
+        assert [(e["row"], e["col"]) for e in entries] == cells[: len(entries)]
+        assert lab.verify(scene, cells, deadline=time.time() - 1.0)[0] == []
+    # through the pool: a request already late is refused, and its task, when the
+    # process gets to it, returns without even loading the planner
+    v = Verifier(1, 60.0, warm=False)
     try:
-        v.start()
-        deadline = time.monotonic() + 120
-        while not str(v.readiness()).startswith("ok") and time.monotonic() < deadline:
-            time.sleep(0.1)
-        with pytest.raises(Unavailable, match="did not finish within 1 s"):
-            v(scene, cells, True)
-        t0 = time.perf_counter()
-        assert v._pool is not None and v._pool.submit(os.getpid).result(60) > 0
-        idle_after_s = time.perf_counter() - t0
-        v.timeout_s = 300.0
-        t0 = time.perf_counter()
-        entries, _ = v(scene, cells, True)
-        whole_s = time.perf_counter() - t0
-        assert [(e["row"], e["col"]) for e in entries] == cells
-        # the abandoned request had about whole_s - 1 s of planning left
-        assert idle_after_s < 0.25 * whole_s, (idle_after_s, whole_s)
+        with pytest.raises(Unavailable, match="did not finish within 60 s"):
+            v(scene, cells, True, deadline=time.monotonic())
+        assert v._pool is not None and not v._pool.submit(_labeller_loaded).result(120)
     finally:
         v.close()
