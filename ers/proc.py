@@ -6,6 +6,7 @@ from __future__ import annotations
 import ctypes
 import os
 import signal
+import subprocess
 import sys
 from collections.abc import Callable
 from typing import Any, TypeVar
@@ -32,6 +33,18 @@ def die_with_parent(sig: int = signal.SIGKILL, parent_pid: int | None = None) ->
 
 #: CPU priority of :func:`idle_priority` where the idle scheduling class is missing.
 IDLE_FALLBACK_NICE = 19
+
+
+def stop_process(proc: subprocess.Popen[Any], timeout_s: float) -> None:
+    """Stop a child we started: SIGTERM, then SIGKILL after ``timeout_s``; reaped."""
+    if proc.poll() is not None:
+        return
+    proc.send_signal(signal.SIGTERM)
+    try:
+        proc.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
 
 
 def idle_priority() -> str:

@@ -33,7 +33,7 @@ from types import FrameType
 from pydantic import SecretStr
 
 from ers.errors import ErsError
-from ers.proc import die_with_parent, idle_priority, lead_background_session
+from ers.proc import die_with_parent, idle_priority, lead_background_session, stop_process
 from service.settings import Settings
 
 #: How long workers get to finish their current job on shutdown before they are killed (s).
@@ -174,18 +174,6 @@ def _idle_child(parent: int) -> None:
     die_with_parent(signal.SIGTERM, parent)
     lead_background_session(WARM_SESSION_NICE)
     idle_priority()
-
-
-def _stop_child(proc: subprocess.Popen[bytes], timeout_s: float = 10.0) -> None:
-    """SIGTERM, then SIGKILL after ``timeout_s``."""
-    if proc.poll() is not None:
-        return
-    proc.send_signal(signal.SIGTERM)
-    try:
-        proc.wait(timeout=timeout_s)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
 
 
 def _stop_workers(proc: subprocess.Popen[bytes]) -> None:
@@ -384,7 +372,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
         sock.close()
         if warmer is not None:
-            _stop_child(warmer)
+            stop_process(warmer, 10.0)
         if workers is not None:
             _say("stopping workers")
             _stop_workers(workers)

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import hashlib
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -19,6 +18,7 @@ import pytest
 from fastapi.testclient import TestClient
 from redis import Redis
 
+from ers.proc import stop_process
 from service.app import create_app
 from tests.service.conftest import (  # noqa: F401 - fixtures
     REPO,
@@ -89,13 +89,7 @@ def start_burst(url: str, data: Path, n: int = 1, **extra: str) -> list[subproce
 
 def stop(proc: subprocess.Popen[bytes], timeout_s: float = 30.0) -> None:
     """Stop a process we started (SIGTERM, then SIGKILL)."""
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+    stop_process(proc, timeout_s)
 
 
 def wait_item(conn: Redis, key: str, timeout_s: float) -> bytes | None:

@@ -142,14 +142,7 @@ def test_kill_9_of_serve_leaves_no_orphan_and_a_second_serve_refuses(
     env.update({"ERS_DATA_DIR": str(data), "ERS_DATASETS_DIR": str(datasets_dir)})
     env.setdefault("ERS_CACHE_DIR", str(REPO / ".cache" / "ers"))
     cmd = [sys.executable, "-m", "service.cli", "--processes", "1", "--api-processes", "2"]
-    proc = subprocess.Popen(
-        [*cmd, "--port", str(port)],
-        cwd=REPO,
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        start_new_session=True,  # its own process group, as a shell would give it
-    )
+    proc = _serve_quietly(cmd, port, env)
     try:
         wait_ready(f"http://127.0.0.1:{port}", proc, 120)
         # a second serve on the same data dir refuses, naming the owner
@@ -217,14 +210,7 @@ def test_serve_solves_missing_goals_in_the_idle_class_and_the_solver_dies_with_i
         }
     )
     cmd = [sys.executable, "-m", "service.cli", "--processes", "0", "--api-processes", "1"]
-    proc = subprocess.Popen(
-        [*cmd, "--port", str(port)],
-        cwd=REPO,
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        start_new_session=True,
-    )
+    proc = _serve_quietly(cmd, port, env)
     try:
         wait_ready(f"http://127.0.0.1:{port}", proc, 180)
         deadline = time.monotonic() + 60
@@ -253,6 +239,18 @@ def test_serve_solves_missing_goals_in_the_idle_class_and_the_solver_dies_with_i
     while _processes_with_data_dir(data) and time.monotonic() < deadline:
         time.sleep(0.1)
     assert _processes_with_data_dir(data) == [], "the goal solver outlived a killed serve"
+
+
+def _serve_quietly(cmd: list[str], port: int, env: dict[str, str]) -> subprocess.Popen[bytes]:
+    """``cmd --port port``, output discarded, in its own process group as a shell gives."""
+    return subprocess.Popen(
+        [*cmd, "--port", str(port)],
+        cwd=REPO,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
 
 
 def _wait_label(url: str, label_id: str, timeout_s: float = 180) -> dict:
