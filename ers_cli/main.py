@@ -110,8 +110,15 @@ EMPTY_LABEL = Path("datasets/empty/scene-0000.json")
 
 
 def _prime_bound(lab: Any) -> None:
-    """Prime the labeller's empty-scene bound from the committed label, when it matches."""
-    lab.prime_bound_file(EMPTY_LABEL)
+    """Prime the labeller's empty-scene bound from the committed label, when it matches:
+    ``datasets/`` of the working directory, else ``ERS_DATASETS_DIR`` or the checkout's
+    (run from elsewhere, ``ers estimate --verify`` planned the bound of all 400 cells)."""
+    from service.settings import Settings
+
+    if not lab.prime_bound_file(EMPTY_LABEL):
+        fallback = Settings().empty_label_path()
+        if fallback is not None:
+            lab.prime_bound_file(fallback)
 
 
 def run_label(scene: Any, args: argparse.Namespace) -> Any:

@@ -255,3 +255,20 @@ def test_cache_warm_solves_the_goals_labels_use_once(tmp_path: Path) -> None:
     second = subprocess.run(cmd, cwd=repo, env=env, capture_output=True, text=True, timeout=300)
     assert second.returncode == 0, second.stderr
     assert "(0 solved now" in second.stdout and "2 were cached already" in second.stdout
+
+
+def test_the_bound_is_primed_from_the_checkouts_datasets_when_run_elsewhere(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``ers label`` / ``ers estimate --verify`` outside the repository root still find
+    the committed empty-scene label (``ERS_DATASETS_DIR`` or the checkout's), instead of
+    planning the bound of every cell."""
+    from ers.exact import ExactLabeller
+    from ers_cli.main import _prime_bound
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("ERS_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.delenv("ERS_DATASETS_DIR", raising=False)
+    with ExactLabeller(processes=1) as lab:
+        _prime_bound(lab)
+    assert len(list((tmp_path / "cache").glob("bound-*/*.json"))) > 300
