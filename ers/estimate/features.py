@@ -262,6 +262,14 @@ class _Zonogons:
 # --- compiled path (yaw-only obstacles) ---------------------------------------------------
 
 
+@numba.vectorize(["float64(float64, float64)"], cache=True)  # type: ignore[no-untyped-call, untyped-decorator]
+def _atan2(y: float, x: float) -> float:  # pragma: no cover - compiled
+    """The C library's atan2, which the compiled kernel calls, for the numpy path: numpy
+    2.4's own ``arctan2`` differs from it in the last bit for about 7% of inputs, and the
+    two paths must give the same features bit for bit."""
+    return math.atan2(y, x)
+
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")  # type: ignore[misc]
 def _yaw_only_kernel(
     px: Any,
@@ -479,7 +487,7 @@ def _numpy_features(
     # theta = atan2(|a x b|, a . b), a = offset to the closest point, b = -p (to the target)
     ax = off_x[best, cols]
     ay = off_y[best, cols]
-    theta = np.arctan2(np.abs(ay * px - ax * py), -(ax * px + ay * py))
+    theta = _atan2(np.abs(ay * px - ax * py), -(ax * px + ay * py))
     out[:, 2] = np.where((best_d == 0.0) | at_target, 0.0, theta)
 
     # L3
