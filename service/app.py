@@ -5,6 +5,7 @@ metrics registry of one app."""
 from __future__ import annotations
 
 import logging
+import os
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from typing import Any
@@ -31,6 +32,21 @@ from service.verifier import Verifier
 from service.web import install_web
 
 logger = logging.getLogger("ers.service")
+
+#: Set by ``ers serve`` for its API processes: the PID of serve, which they exit without
+#: once it is gone (``kill -9`` of serve alone left them serving on the port).
+SERVE_PID_ENV = "ERS_SERVE_PID"
+
+
+def _exit_with_serve() -> None:
+    """In an API process that ``ers serve`` started (its parent is the PID it set):
+    exit soon after serve is gone, as its other children do."""
+    serve_pid = os.environ.get(SERVE_PID_ENV, "")
+    if serve_pid.isdigit() and int(serve_pid) == os.getppid():
+        from ers.proc import exit_when_orphaned
+
+        exit_when_orphaned(int(serve_pid))
+
 
 API_VERSION = "1.0.0"
 #: Seconds to wait for Redis to answer before a request gives up.
@@ -108,6 +124,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
+        _exit_with_serve()
         state.models.refresh(force=True)
         if settings.verify_warm:
             state.verifier.start()

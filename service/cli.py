@@ -355,6 +355,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         else:
             from uvicorn.supervisors import Multiprocess
 
+            from service.app import SERVE_PID_ENV
+
+            os.environ[SERVE_PID_ENV] = str(os.getpid())  # the API processes exit without us
+
             config = _uvicorn_config(args, "service.app:create_app", api_processes, settings)
             Multiprocess(config, sockets=[sock]).run()  # type: ignore[arg-type]
     except DataDirBusy as exc:

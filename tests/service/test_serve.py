@@ -159,9 +159,9 @@ def test_kill_9_of_serve_leaves_no_orphan_and_a_second_serve_refuses(
         assert len(_processes_with_data_dir(data)) >= 4  # serve, 2 API, workers
         assert redis_pid(data) is not None
     finally:
-        os.killpg(proc.pid, signal.SIGKILL)
+        os.kill(proc.pid, signal.SIGKILL)  # serve alone, not its process group
         proc.wait(timeout=30)
-    deadline = time.monotonic() + 5.0
+    deadline = time.monotonic() + 10.0
     while (_processes_with_data_dir(data) or redis_pid(data)) and time.monotonic() < deadline:
         time.sleep(0.1)
     assert _processes_with_data_dir(data) == [], "orphans of a killed serve"
