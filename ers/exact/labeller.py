@@ -39,13 +39,7 @@ from ers.exact.capability import (
     solve_directions,
     start_configuration,
 )
-from ers.exact.config import (
-    BOUND_VERSION,
-    LABELLER_VERSION,
-    PlannerConfig,
-    cache_dir,
-    digest,
-)
+from ers.exact.config import BOUND_VERSION, LABELLER_VERSION, PlannerConfig, cache_dir, digest
 from ers.exact.planning import CellPlanner, JointPath, PlanStats, problem_seed
 from ers.fileio import atomic_write_bytes
 from ers.robot import arm
