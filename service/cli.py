@@ -337,7 +337,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             warmer = _start_goal_warmer(settings)
             _say(
                 "solving the grasp goals the capability cache lacks in the background, "
-                f"in the idle class (log: {settings.data_dir / 'warm-goals.log'})"
+                f"at the lowest CPU priority (log: {settings.data_dir / 'warm-goals.log'})"
             )
         port = sock.getsockname()[1]
         sock.listen(BACKLOG)  # connections queue from now on, and are answered shortly
