@@ -110,7 +110,11 @@ def label_chunk(
     if fail and fail in ("*", chunk_id):
         raise InjectedFault(f"{TEST_FAIL_ENV}: injected failure of chunk {chunk_id}")
     scene = parse_scene(scene_json)
-    with ExactLabeller(_planner_config(planner_config), processes=1) as labeller:
+    with ExactLabeller(
+        _planner_config(planner_config),
+        processes=1,
+        empty_label_file=Settings().empty_label_path(),  # a new machine's cache: no replanning
+    ) as labeller:
         part = labeller.label_rows(scene, rows)
     pause_s = float(os.environ.get(TEST_PAUSE_ENV) or 0)
     if pause_s > 0:
@@ -189,7 +193,9 @@ def aggregate_label(
     scene = parse_scene(scene_json)
     config = _planner_config(planner_config)
     parts = [PartialLabel.from_json(json.loads(v)) for v in values if v is not None]
-    with ExactLabeller(config, processes=1) as labeller:
+    with ExactLabeller(
+        config, processes=1, empty_label_file=store_settings().empty_label_path()
+    ) as labeller:
         normaliser = labeller.normaliser(scene.target, scene.base_z)
     result = merge_partials(scene, parts, config=config, normaliser=normaliser)
     result.provenance["label_id"] = label_id
