@@ -296,6 +296,38 @@ def test_cached_goals_cover_the_free_roll() -> None:
         assert (dist > 0.05).all()
 
 
+def test_the_edge_tier_finds_grasps_only_near_the_tolerance_edge() -> None:
+    """A straight-down grasp far from the target (the audit of issue 26's kind of pair):
+    the exact pose's IK gives no valid goal, the edge tier's tolerance samples do, each
+    within the tolerance of the true grasp pose and nearer its edge than its centre."""
+    from ers.exact.capability import (
+        compute_cell_goals,
+        grasp_positions,
+        within_tolerance,
+    )
+    from ers.scene.directions import APPROACH_DIRECTIONS
+
+    scene = Scene()
+    xy = (float(scene.grid.points()[4, 8, 0]), float(scene.grid.points()[4, 8, 1]))
+    k = 4  # straight down
+    off = compute_cell_goals(scene.target, 0.0, xy, PlannerConfig(edge_samples=0))
+    on = compute_cell_goals(scene.target, 0.0, xy, PlannerConfig())
+    assert not off.has_any(k) and on.has_any(k)
+    goals = on.repairs(k)
+    pos = grasp_positions(scene.target, 0.0)[k] - np.array([xy[0], xy[1], 0.0])
+    d = APPROACH_DIRECTIONS[k]
+    assert within_tolerance(goals, pos, d, PlannerConfig()).all()
+    err = np.linalg.norm(arm.fk(goals)[:, :3, 3] - pos, axis=1)
+    assert err.min() > 0.002, f"position errors {err.round(4)} m"
+    # the edge tier only adds to directions the two tiers left without a goal
+    for j in range(17):
+        if off.has_any(j):
+            assert np.array_equal(off.repair[j], on.repair[j], equal_nan=True)
+    # and it is part of the goals' key
+    t = scene.target
+    assert goals_key(t, 0.0, PlannerConfig(edge_samples=0)) != goals_key(t, 0.0, PlannerConfig())
+
+
 @pytest.mark.slow
 def test_goals_are_computed_only_for_the_cells_labelled(
     tmp_path: object, monkeypatch: pytest.MonkeyPatch

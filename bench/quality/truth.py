@@ -39,7 +39,9 @@ def _audit_one(args: tuple[str, dict[str, Any], int | None, int, bool]) -> dict[
     scene_json, label_doc, sample, bound_sample, edge = args
     scene = Scene.model_validate_json(scene_json)
     label = LabelResult.from_json(label_doc)
-    config = OracleConfig(edge_pulls=EDGE_PULLS) if edge else OracleConfig()
+    config = (
+        OracleConfig(edge_pulls=EDGE_PULLS, edge_samples=EDGE_SAMPLES) if edge else OracleConfig()
+    )
     with ExactLabeller(processes=1) as lab:
         report = audit(scene, label, lab, config=config, sample=sample, bound_sample=bound_sample)
         return report.to_json()
@@ -48,6 +50,10 @@ def _audit_one(args: tuple[str, dict[str, Any], int | None, int, bool]) -> dict[
 #: With --edge: the oracle's IK also aims this far inside the tolerance's edge (fractions
 #: of the position tolerance, the axis tilted too): ers.exact.oracle.OracleConfig.edge_pulls
 EDGE_PULLS = (0.5, 0.85)
+#: With --edge: and at this many poses spread through the tolerance, from the oracle's
+#: nearest misses (ers.exact.oracle.OracleConfig.edge_samples; twice the labeller's 96,
+#: from another sample stream)
+EDGE_SAMPLES = 192
 
 
 def main() -> int:

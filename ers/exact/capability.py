@@ -14,9 +14,13 @@ Two tiers per (cell, direction):
   covers the free roll), then the nearest others;
 * **repair goals**: a denser search (``repair_rolls`` rolls half a step off the first
   ones, ``repair_seeds`` other seeds), up to ``max_repair_goals`` not duplicating cached
-  goals. The labeller tries them for a direction whose cached goals gave no path in the
-  scene. The set is a function of the cell alone, never of which goals collided, so
-  adding an obstacle can only remove goals (the labeller stays monotone).
+  goals, and, for a direction that neither search gave a valid goal, the **edge tier**:
+  IK aimed at fixed poses spread through the grasp tolerance, seeded from the searches'
+  nearest misses (:func:`solve_tolerance_region`), so that a grasp reachable only near
+  the tolerance's edge is found by the bound and the scenes alike. The labeller tries
+  them for a direction whose cached goals gave no path in the scene. The set is a
+  function of the cell alone, never of which goals collided, so adding an obstacle can
+  only remove goals (the labeller stays monotone).
 """
 
 from __future__ import annotations
@@ -47,6 +51,8 @@ FloatArray = npt.NDArray[np.float64]
 DISTINCT_GOAL_RAD = 0.1
 #: Offset of the repair search's random IK seeds from the cached goals' stream.
 _REPAIR_SEED_OFFSET = 7919
+#: Offset of the edge tier's fixed tolerance samples from the cached goals' stream.
+_EDGE_SAMPLE_OFFSET = 15_485_863
 
 
 # --------------------------------------------------------------------------- geometry
@@ -236,6 +242,65 @@ def solve_near_edge(
     return np.concatenate(qs), np.concatenate(oks), np.concatenate(ds), np.concatenate(rs)
 
 
+def tolerance_samples(
+    n: int, rng_seed: int
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """``n`` fixed samples of the grasp tolerance region, the same for every cell: unit
+    position offsets (n, 3) with radii (n,) uniform in the ball of radius 0.95, unit tilt
+    vectors (n, 3) with angles (n,) uniform in the disc of radius 0.95 (fractions of the
+    position and rotation tolerances), and rolls (n,) (rad)."""
+    rng = np.random.default_rng(rng_seed)
+    off = rng.normal(size=(n, 3))
+    off /= np.linalg.norm(off, axis=1)[:, None]
+    radius = 0.95 * rng.random(n) ** (1.0 / 3.0)
+    tilt = rng.normal(size=(n, 3))
+    angle = 0.95 * np.sqrt(rng.random(n))
+    rolls = rng.random(n) * 2.0 * math.pi
+    return off, radius, tilt / np.linalg.norm(tilt, axis=1)[:, None], angle, rolls
+
+
+def tolerance_score(
+    q: FloatArray, position: FloatArray, axis: FloatArray, config: PlannerConfig
+) -> FloatArray:
+    """How far each grasp pose of ``q (M, 6)`` is from the grasp ``position`` (m, base
+    frame) and approach ``axis``, in tolerances: position error / ``pos_tol_m`` + axis
+    error / ``rot_tol_rad`` (a goal within the tolerance scores at most 2)."""
+    pose = arm.fk(q)
+    perr = np.linalg.norm(pose[:, :3, 3] - position, axis=-1)
+    zerr = np.arccos(np.clip(pose[:, :3, 2] @ axis, -1.0, 1.0))
+    out: FloatArray = perr / config.pos_tol_m + zerr / config.rot_tol_rad
+    return out
+
+
+def solve_tolerance_region(
+    position: FloatArray,
+    k: int,
+    near: FloatArray,
+    config: PlannerConfig,
+    samples: tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray],
+    *,
+    max_iter: int = 100,
+) -> tuple[FloatArray, npt.NDArray[np.bool_], npt.NDArray[np.int64]]:
+    """The edge tier's IK of direction ``k``: every pose of ``samples``
+    (:func:`tolerance_samples`) inside the tolerance of the grasp at ``position`` (m, base
+    frame), solved from the configurations ``near (S, 6)``; ``ok`` is judged against the
+    true grasp pose. Returns q (M, 6), ok (M,) and the sample index (M,), whose roll
+    stands for the roll bin in :func:`select_goals`."""
+    off, radius, tilt, angle, rolls = samples
+    d = APPROACH_DIRECTIONS[k]
+    side = tilt - (tilt @ d)[:, None] * d
+    side /= np.maximum(np.linalg.norm(side, axis=1), 1e-12)[:, None]
+    a = angle * config.rot_tol_rad
+    axes = np.cos(a)[:, None] * d + np.sin(a)[:, None] * side
+    rot = arm.grasp_rotation(axes, rolls)
+    targets = position + off * (radius * config.pos_tol_m)[:, None]
+    q, _ = solve_ik(targets, rot, near, max_iter=max_iter)
+    q = q.reshape(-1, 6)
+    ok = within_tolerance(q, position, d, config)
+    index = np.repeat(np.arange(len(rolls), dtype=np.int64), near.shape[0])
+    return q, ok, index
+
+
 def select_goals(
     cand: FloatArray,
     roll: npt.NDArray[np.int64],
@@ -348,7 +413,40 @@ def _goals_in_empty_world(
                 q2[sel], r2[sel], start, world.is_valid, config.max_repair_goals, have
             )
             repair[k, : len(kept)] = kept
+    if config.edge_samples > 0:
+        tried = [(q1, d1)] + ([(q2, d2)] if config.repair_rolls > 0 else [])
+        _edge_tier(pos, start, goals, repair, tried, world.is_valid, config)
     return CellGoals(goals=goals, repair=repair)
+
+
+def _edge_tier(
+    pos: FloatArray,
+    start: FloatArray,
+    goals: FloatArray,
+    repair: FloatArray,
+    tried: list[tuple[FloatArray, npt.NDArray[np.int64]]],
+    valid: Callable[[FloatArray], bool],
+    config: PlannerConfig,
+) -> None:
+    """Fill ``repair[k]`` of every direction that neither tier gave a valid goal, from
+    the tolerance region near the tiers' nearest misses (:func:`solve_tolerance_region`)."""
+    samples = tolerance_samples(config.edge_samples, config.seed + _EDGE_SAMPLE_OFFSET)
+    for k in range(N_DIRECTIONS):
+        if not (np.isnan(goals[k, 0, 0]) and np.isnan(repair[k, 0, 0])):
+            continue
+        q = np.concatenate([qq[dd == k] for qq, dd in tried])
+        if len(q) == 0:
+            continue  # out of reach: never solved
+        score = tolerance_score(q, pos[k], APPROACH_DIRECTIONS[k], config)
+        order = np.argsort(score, kind="stable")[: config.edge_seeds]
+        order = order[score[order] <= config.edge_near]
+        if len(order) == 0:
+            continue
+        qe, oke, idx = solve_tolerance_region(pos[k], k, q[order], config, samples)
+        kept = select_goals(
+            qe[oke], idx[oke], start, valid, config.max_repair_goals, np.zeros((0, 6))
+        )
+        repair[k, : len(kept)] = kept
 
 
 # --------------------------------------------------------------------------- disk cache

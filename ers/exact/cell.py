@@ -43,11 +43,10 @@ SCENE_DISTINCT_RAD = 0.05
 #: Iterations of the scene search's IK: it continues known goals a few degrees of roll
 #: away, which converges in a handful of steps (a far seed would take the whole budget).
 SCENE_IK_ITERATIONS = 25
-#: Offset of the rescue search's IK seed stream from the configuration's seed. It equals
-#: the repair goals' offset (``capability.REPAIR_SEED_OFFSET``), so the rescue draws the
-#: repair's seeds, at other rolls (a third of a step off, where the open hand fits): a
-#: stream of its own would change labels, and waits for the next labeller version.
-RESCUE_SEED_OFFSET = 7919
+#: Offset of the rescue search's IK seed stream from the configuration's seed: a stream of
+#: its own (labeller 6; labellers 4 and 5 drew the repair goals' seeds, offset 7919, at
+#: other rolls), so the rescue tries IK branches the repair tier did not.
+RESCUE_SEED_OFFSET = 104_729
 #: Iterations of the rescue search's IK (from random seeds).
 RESCUE_IK_ITERATIONS = 100
 

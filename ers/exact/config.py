@@ -21,10 +21,10 @@ from ers.settings import core_settings
 
 #: Bumped whenever a change to the labeller can change a label; part of every cache key
 #: and of the provenance of every label (what each version changed: report/labeller-versions.md).
-LABELLER_VERSION = "5"
+LABELLER_VERSION = "6"
 #: Versions of what the capability cache (IK goals) and the empty-scene bound hold.
-GOALS_VERSION = "3"
-BOUND_VERSION = "3"
+GOALS_VERSION = "4"
+BOUND_VERSION = "4"
 
 #: Fields that fix the capability cache (IK goals); the others only change planning.
 GOAL_FIELDS = (
@@ -34,6 +34,9 @@ GOAL_FIELDS = (
     "repair_rolls",
     "repair_seeds",
     "max_repair_goals",
+    "edge_samples",
+    "edge_seeds",
+    "edge_near",
     "standoff_m",
     "pos_tol_m",
     "rot_tol_rad",
@@ -82,6 +85,16 @@ class PlannerConfig:
         IK seeds of the goal-repair search (another random stream than ``ik_seeds``).
     max_repair_goals:
         Distinct repair goals kept per (cell, direction), not duplicating cached ones.
+    edge_samples, edge_seeds, edge_near:
+        The edge tier of the goals, for a direction that neither tier above gave a valid
+        goal: IK aimed at ``edge_samples`` fixed poses spread through the grasp tolerance
+        (positions within 0.95 x ``pos_tol_m`` of the grasp point, approach axes within
+        0.95 x ``rot_tol_rad``, random rolls), from the ``edge_seeds`` configurations of
+        the first two tiers nearest to the tolerance, where one came within ``edge_near``
+        (position error / ``pos_tol_m`` + axis error / ``rot_tol_rad``; a goal has at
+        most 2). Such goals lie near the tolerance's edge, where the arm reaches the
+        grasp only at the end of its reach or against a joint limit; the exact pose's IK
+        misses them. 0 samples turn the tier off.
     scene_search:
         Rolls per window of the scene goal search (0 turns it off). For a (cell,
         direction) that neither goal tier reached, when the open hand at the grasp is
@@ -133,6 +146,9 @@ class PlannerConfig:
     repair_rolls: int = 96
     repair_seeds: int = 24
     max_repair_goals: int = 128
+    edge_samples: int = 96
+    edge_seeds: int = 6
+    edge_near: float = 8.0
     scene_search: int = 2
     scene_seeds: int = 2
     max_scene_goals: int = 32
@@ -162,6 +178,9 @@ class PlannerConfig:
             ("repair_rolls", 0 <= self.repair_rolls <= 512, "0..512"),
             ("repair_seeds", 1 <= self.repair_seeds <= 64, "1..64"),
             ("max_repair_goals", 1 <= self.max_repair_goals <= 256, "1..256"),
+            ("edge_samples", 0 <= self.edge_samples <= 1024, "0..1024"),
+            ("edge_seeds", 1 <= self.edge_seeds <= 64, "1..64"),
+            ("edge_near", 2.0 <= self.edge_near <= 100.0, "2..100"),
             ("scene_search", 0 <= self.scene_search <= 64, "0..64"),
             ("scene_seeds", 1 <= self.scene_seeds <= 16, "1..16"),
             ("max_scene_goals", 1 <= self.max_scene_goals <= 256, "1..256"),

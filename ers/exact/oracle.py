@@ -36,7 +36,10 @@ from ers.exact.capability import (
     select_goals,
     solve_directions,
     solve_near_edge,
+    solve_tolerance_region,
     start_configuration,
+    tolerance_samples,
+    tolerance_score,
 )
 from ers.exact.cell import cell_heading
 from ers.exact.config import PlannerConfig
@@ -44,7 +47,7 @@ from ers.exact.label import LabelResult
 from ers.exact.labeller import ExactLabeller
 from ers.exact.planning import CellPlanner, PlanStats, problem_seed, rrt_connect, segment_points
 from ers.scene import Scene
-from ers.scene.directions import N_DIRECTIONS
+from ers.scene.directions import APPROACH_DIRECTIONS, N_DIRECTIONS
 from ers.scene.masks import base_infeasible, zero_cells
 
 FloatArray = npt.NDArray[np.float64]
@@ -70,6 +73,10 @@ class OracleConfig:
     #: the approach axis tilted ``edge_tilt`` x the rotation tolerance (() : off)
     edge_pulls: tuple[float, ...] = ()
     edge_tilt: float = 0.8
+    #: IK also aimed at this many poses spread through the grasp tolerance
+    #: (``capability.solve_tolerance_region``, its own sample stream), from the oracle's
+    #: 8 nearest misses of each direction and 4 random seeds (0: off)
+    edge_samples: int = 0
 
 
 @dataclass
@@ -162,6 +169,8 @@ class Oracle:
                 )
                 q, ok = np.concatenate([q, qe]), np.concatenate([ok, oke])
                 d, r = np.concatenate([d, de]), np.concatenate([r, re_])
+        if c.edge_samples > 0:
+            q, ok, d, r = self._tolerance_region(pos, dirs, q, ok, d, r)
         start = start_configuration(xy, cell_heading(scene, xy))
         out: dict[int, FloatArray] = {}
         for k in dirs:
@@ -176,6 +185,34 @@ class Oracle:
                 distinct_rad=c.distinct_rad,
             )
         return out
+
+    def _tolerance_region(
+        self,
+        pos: FloatArray,
+        dirs: Sequence[int],
+        q: FloatArray,
+        ok: npt.NDArray[np.bool_],
+        d: npt.NDArray[np.int64],
+        r: npt.NDArray[np.int64],
+    ) -> tuple[FloatArray, npt.NDArray[np.bool_], npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+        """The solutions with those of the tolerance region's IK appended (roll index
+        ``-1 - sample``, so that they never share a roll bin with the dense rolls)."""
+        c = self.config
+        samples = tolerance_samples(c.edge_samples, c.seed + 3)
+        qs, oks, ds, rs = [q], [ok], [d], [r]
+        for k in dirs:
+            mine = q[d == k]
+            seeds = seed_set(4, c.seed + 2)
+            if len(mine):
+                score = tolerance_score(mine, pos[k], APPROACH_DIRECTIONS[k], self.lab_config)
+                order = np.argsort(score, kind="stable")[:8]
+                seeds = np.concatenate([mine[order[score[order] <= 10.0]], seeds])
+            qe, oke, idx = solve_tolerance_region(pos[k], k, seeds, self.lab_config, samples)
+            qs.append(qe)
+            oks.append(oke)
+            ds.append(np.full(len(qe), k, dtype=np.int64))
+            rs.append(-1 - idx)
+        return np.concatenate(qs), np.concatenate(oks), np.concatenate(ds), np.concatenate(rs)
 
     def reach(self, valid: Any, start: FloatArray, goals: FloatArray, tag: str) -> str | None:
         """How the pair was reached ("segment", "rrtconnect", the other planner) or None."""

@@ -39,7 +39,7 @@ from ers.settings import EMPTY_LABEL_NAME, empty_label_path
 #: IK goals behind the ``goal_ers`` feature: a light capability map (8 rolls, 4 seeds, no
 #: repair tier) that the feature's first ``GOALS_KEPT`` goals per direction come from; it
 #: is a feature, not the ground truth, and costs seconds instead of minutes per grid.
-FEATURE_GOALS = PlannerConfig(rolls=8, ik_seeds=4, max_goals=6, repair_rolls=0)
+FEATURE_GOALS = PlannerConfig(rolls=8, ik_seeds=4, max_goals=6, repair_rolls=0, edge_samples=0)
 
 Activation = Literal["never", "if_not_worse", "always"]
 
