@@ -21,7 +21,7 @@ import numpy as np
 
 from ers.errors import ModelError
 from ers.estimate.forest import CompactForest
-from ers.estimate.freemap import ESTIMATOR_FEATURE_VERSION, FreeMap
+from ers.estimate.freemap import ESTIMATOR_FEATURE_VERSION, FreeMap, feature_set_compatible
 from ers.robot.spheres import GoalSpheres
 
 #: Version of the artifact layout written by ``ErsEstimator.to_bytes``. 3: the compact
@@ -72,7 +72,7 @@ def read_artifact(
             if fmt != MODEL_FORMAT:
                 raise ModelError(f"unknown model format {fmt!r}")
             fsv = header.get("feature_set_version")
-            if fsv != ESTIMATOR_FEATURE_VERSION:
+            if not feature_set_compatible(fsv):
                 raise ModelError(
                     f"the model was trained with feature set {fsv!r}; this code computes "
                     f"{ESTIMATOR_FEATURE_VERSION!r}: retrain it"
@@ -175,7 +175,7 @@ def convert_format2(data: bytes, feature_set_version: str) -> bytes:
     training uses). Raises ModelError otherwise; :func:`ers.estimate.estimator.migrate_artifact`
     also checks the result by loading it.
     """
-    if feature_set_version != ESTIMATOR_FEATURE_VERSION:
+    if not feature_set_compatible(feature_set_version):
         raise ModelError(
             f"the model was trained with feature set {feature_set_version!r}; this code "
             f"computes {ESTIMATOR_FEATURE_VERSION!r}: retrain instead of migrating"

@@ -118,7 +118,13 @@ def estimate_document(
     if scene.wheelchair is not None:
         # the chair's heading at every cell, once; the candidates read theirs from it
         pts = (grid or scene.grid).points()
-        flat = cell_headings(scene, pts.reshape(-1, 2), fitting_only=True)
+        if est.heading is not None:  # the model chose each cell's best heading
+            flat = [
+                round(float(v), 6) if not math.isnan(v) else math.nan
+                for v in est.heading.reshape(-1)
+            ]
+        else:
+            flat = cell_headings(scene, pts.reshape(-1, 2), fitting_only=True)
         nx = pts.shape[1]
         rows = [flat[r * nx : (r + 1) * nx] for r in range(pts.shape[0])]
         extra["heading"] = [[None if math.isnan(v) else v for v in row] for row in rows]

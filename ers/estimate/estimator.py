@@ -33,6 +33,7 @@ from ers.estimate.artifact import (
     read_artifact,
     write_artifact,
 )
+from ers.estimate.context import CONTEXT_FEATURES, context_features
 from ers.estimate.features import BASE_FEATURES, compute_features
 from ers.estimate.forest import CompactForest
 from ers.estimate.freemap import ESTIMATOR_FEATURE_VERSION, FreeMap
@@ -44,7 +45,7 @@ from ers.scene.masks import zero_cells
 FloatArray = npt.NDArray[np.float64]
 
 #: Every feature the estimator knows; a model uses a subset (its ``feature_names``).
-ALL_FEATURES = (*BASE_FEATURES, "free_ers", "open_ers", "goal_ers")
+ALL_FEATURES = (*BASE_FEATURES, "free_ers", "open_ers", "goal_ers", *CONTEXT_FEATURES)
 #: Features computed from the empty-scene map (and its goal spheres).
 MAP_FEATURES = ("free_ers", "open_ers", "goal_ers")
 DEFAULT_FEATURES = ALL_FEATURES
@@ -75,6 +76,9 @@ class Estimate:
     #: the trees' mean before ``zero_below`` (masked cells 0): what verification ranks
     #: when no cell is estimated reachable
     raw: FloatArray | None = None
+    #: the heading (rad) whose estimate each cell's is, (ny, nx), NaN where none: for a
+    #: model that sees the heading (``heading_rel``) on a scene with a wheelchair
+    heading: FloatArray | None = None
     timings_ms: dict[str, float] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
 
@@ -109,8 +113,38 @@ class ErsEstimator:
         self.zero_below = zero_below
 
     # ------------------------------------------------------------------ features
-    def _features(self, scene: Scene, points: FloatArray, free: FreeMap | None) -> FloatArray:
+    def _free_map_bounds(self, scene: Scene) -> bool:
+        """Whether the empty-scene map bounds this scene's estimate (cells it reaches
+        nothing from are 0): always for a model that does not see the context; for one
+        that does, only in the map's own setting (the endless plane, no chair, the
+        training target and base height), since a lower mount or a taller object
+        reaches other cells."""
+        if "base_z" not in self.feature_names:
+            return True
+        return (
+            scene.endless_support()
+            and scene.wheelchair is None
+            and scene.target.model_dump() == self.training_target_
+            and scene.base_z == self.training_base_z_
+        )
+
+    def sees_heading(self) -> bool:
+        """Whether the model's features include the chair's heading."""
+        return "heading_rel" in self.feature_names
+
+    def _features(
+        self,
+        scene: Scene,
+        points: FloatArray,
+        free: FreeMap | None,
+        headings: FloatArray | None = None,
+    ) -> FloatArray:
         base = compute_features(scene, points)
+        context = (
+            context_features(scene, points, headings)
+            if set(CONTEXT_FEATURES) & set(self.feature_names)
+            else None
+        )
         cols = []
         clear = hand_clear_mask(scene) if {"open_ers", "goal_ers"} & set(self.feature_names) else 0
         for name in self.feature_names:
@@ -125,6 +159,9 @@ class ErsEstimator:
             elif name == "goal_ers":
                 assert free is not None
                 cols.append(free.goal_fraction(scene, points, clear))
+            elif name in CONTEXT_FEATURES:
+                assert context is not None
+                cols.append(context[:, CONTEXT_FEATURES.index(name)])
             else:
                 cols.append(base[:, BASE_FEATURES.index(name)])
         return np.stack(cols, axis=1)
@@ -196,11 +233,18 @@ class ErsEstimator:
         return mean, std
 
     def _predict_raw(
-        self, scene: Scene, points: FloatArray, helper: Executor | None = None
+        self,
+        scene: Scene,
+        points: FloatArray,
+        helper: Executor | None = None,
+        headings: FloatArray | None = None,
     ) -> tuple[FloatArray, FloatArray]:
-        """Clipped mean (before ``zero_below``) and spread across trees at (N, 2) points."""
+        """Clipped mean (before ``zero_below``) and spread across trees at (N, 2) points
+        (with the chair's ``headings (N,)``, rad, for a model that sees them)."""
         self._check_fitted()
-        x = np.ascontiguousarray(self._features(scene, points, self.free_map_), dtype=np.float32)
+        x = np.ascontiguousarray(
+            self._features(scene, points, self.free_map_, headings), dtype=np.float32
+        )
         per_tree = self._forest.predict_all(x, helper)
         mean = np.clip(per_tree.mean(axis=0), 0.0, 1.0)
         std = per_tree.std(axis=0)
@@ -223,12 +267,15 @@ class ErsEstimator:
         # reaches nothing from there even without obstacles (DESIGN eq. 1: obstacles only
         # lower ERS). Only the others are featurised and predicted.
         active = ~zero_cells(scene, flat)
-        if self.free_map_ is not None:
+        if self.free_map_ is not None and self._free_map_bounds(scene):
             active &= self.free_map_.at(flat) > 0.0
         raw = np.zeros(len(flat))
         std = np.zeros(len(flat))
+        heading: FloatArray | None = None
         t2 = time.perf_counter()
-        if active.any():
+        if scene.wheelchair is not None and self.sees_heading():
+            heading = self._predict_headings(scene, flat, active, raw, std, helper)
+        elif active.any():
             raw[active], std[active] = self._predict_raw(scene, flat[active], helper)
         mean = np.where(raw < self.zero_below, 0.0, raw)
         t3 = time.perf_counter()
@@ -244,13 +291,13 @@ class ErsEstimator:
             )
         if len(scene.obstacles) > 9:
             warnings.append("the model was trained on scenes with 1 to 9 obstacles")
-        if scene.wheelchair is not None:
+        if scene.wheelchair is not None and not self.sees_heading():
             warnings.append(
                 "this model has not learned the wheelchair: the estimate is 0 where the "
                 "chair's footprint fits at none of its headings, but elsewhere it does not "
                 "see the chair's body, the occupant or the heading"
             )
-        if not scene.endless_support():
+        if not scene.endless_support() and "edge_d" not in self.feature_names:
             warnings.append(
                 "this model has not learned a table with an edge: it was trained with the "
                 "endless support plane z = 0"
@@ -261,6 +308,7 @@ class ErsEstimator:
             ers=mean.reshape(grid.ny, grid.nx),
             std=std.reshape(grid.ny, grid.nx),
             raw=raw.reshape(grid.ny, grid.nx),
+            heading=None if heading is None else heading.reshape(grid.ny, grid.nx),
             timings_ms={
                 "grid": 1e3 * (t1 - t0),
                 "masks": 1e3 * (t2 - t1),
@@ -268,6 +316,41 @@ class ErsEstimator:
             },
             warnings=warnings,
         )
+
+    def _predict_headings(
+        self,
+        scene: Scene,
+        flat: FloatArray,
+        active: npt.NDArray[np.bool_],
+        raw: FloatArray,
+        std: FloatArray,
+        helper: Executor | None,
+    ) -> FloatArray:
+        """Fill ``raw`` and ``std`` of the ``active`` cells with the best estimate over
+        the chair's headings at which its footprint fits (one batch of every (heading,
+        cell) row); returns the heading (rad) of each cell's best, NaN where none fits."""
+        from ers.scene.masks import chair_blocked
+
+        chair = scene.wheelchair
+        assert chair is not None
+        heads = chair.policy_headings(flat)  # (H, n)
+        fits = ~chair_blocked(scene, flat) & active[None, :]  # (H, n)
+        best = np.full(len(flat), np.nan)
+        hi, ci = np.nonzero(fits)
+        if len(ci) == 0:
+            return best
+        mean_r, std_r = self._predict_raw(scene, flat[ci], helper, heads[hi, ci])
+        top = np.full(heads.shape, -1.0)
+        top[hi, ci] = mean_r
+        spread = np.zeros(heads.shape)
+        spread[hi, ci] = std_r
+        pick = np.argmax(top, axis=0)  # the first heading on ties
+        cols = np.arange(len(flat))
+        any_fit = fits.any(axis=0)
+        raw[any_fit] = top[pick, cols][any_fit]
+        std[any_fit] = spread[pick, cols][any_fit]
+        best[any_fit] = heads[pick, cols][any_fit]
+        return best
 
     # ------------------------------------------------------------------ persistence
     def to_bytes(self) -> bytes:

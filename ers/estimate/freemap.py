@@ -14,6 +14,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ers.errors import ModelError
+from ers.estimate.context import CONTEXT_VERSION
 from ers.estimate.features import FEATURE_SET_VERSION
 from ers.exact import LabelResult
 from ers.robot.spheres import GoalSpheres
@@ -22,9 +23,21 @@ from ers.scene.directions import N_DIRECTIONS
 
 FloatArray = npt.NDArray[np.float64]
 
-#: Version of the estimator's feature pipeline (the plan-view features and the map's),
-#: recorded in every model's manifest.
-ESTIMATOR_FEATURE_VERSION = f"{FEATURE_SET_VERSION}+free_ers.1+open_ers.1+goal_ers.1"
+#: Version of the estimator's feature pipeline (the plan-view features, the map's and the
+#: context's), recorded in every model's manifest: "+"-joined parts, one per group.
+ESTIMATOR_FEATURE_VERSION = (
+    f"{FEATURE_SET_VERSION}+free_ers.1+open_ers.1+goal_ers.1+context.{CONTEXT_VERSION}"
+)
+
+
+def feature_set_compatible(recorded: object) -> bool:
+    """Whether a model trained with the feature-set version ``recorded`` computes its
+    features as this code does: each of its parts is one of ours (a model from before a
+    group of features was added, which uses none of them, still loads)."""
+    if not isinstance(recorded, str) or not recorded:
+        return False
+    ours = set(ESTIMATOR_FEATURE_VERSION.split("+"))
+    return set(recorded.split("+")) <= ours and recorded.split("+")[0] == FEATURE_SET_VERSION
 
 
 @dataclass(frozen=True)
