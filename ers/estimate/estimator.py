@@ -83,6 +83,22 @@ class Estimate:
     warnings: list[str] = field(default_factory=list)
 
 
+def training_ranges(scenes: Sequence[Scene]) -> dict[str, tuple[float, float]]:
+    """The range (m) of the mount height and the object's size over training scenes."""
+    vals = {
+        "base_z": [s.base_z for s in scenes],
+        "target radius": [s.target.radius for s in scenes],
+        "target height": [s.target.height for s in scenes],
+    }
+    return {k: (float(min(v)), float(max(v))) for k, v in vals.items()}
+
+
+def _point_ranges(target: dict[str, Any], base_z: float) -> dict[str, tuple[float, float]]:
+    """The ranges of a model from before they were recorded: its one target and height."""
+    r, h = float(target["radius"]), float(target["height"])
+    return {"base_z": (base_z, base_z), "target radius": (r, r), "target height": (h, h)}
+
+
 class ErsEstimator:
     """Bagging of CART regression trees over per-cell features.
 
@@ -113,19 +129,37 @@ class ErsEstimator:
         self.zero_below = zero_below
 
     # ------------------------------------------------------------------ features
+    def _range_warnings(self, scene: Scene) -> list[str]:
+        """A warning naming the trained range of each context quantity the scene is
+        outside of (m)."""
+        now = {
+            "base_z": scene.base_z,
+            "target radius": scene.target.radius,
+            "target height": scene.target.height,
+        }
+        out = []
+        for name, value in now.items():
+            lo, hi = self.training_ranges_[name]
+            if not lo - 1e-9 <= value <= hi + 1e-9:
+                out.append(
+                    f"{name} {value:g} m is outside the range the model was trained on "
+                    f"({lo:g} to {hi:g} m), so the estimate is an extrapolation"
+                )
+        return out
+
     def _free_map_bounds(self, scene: Scene) -> bool:
         """Whether the empty-scene map bounds this scene's estimate (cells it reaches
         nothing from are 0): always for a model that does not see the context; for one
         that does, only in the map's own setting (the endless plane, no chair, the
-        training target and base height), since a lower mount or a taller object
-        reaches other cells."""
+        default target, base_z 0), since a lower mount or a taller object reaches other
+        cells."""
         if "base_z" not in self.feature_names:
             return True
         return (
             scene.endless_support()
             and scene.wheelchair is None
-            and scene.target.model_dump() == self.training_target_
-            and scene.base_z == self.training_base_z_
+            and scene.target == Target()
+            and scene.base_z == 0.0
         )
 
     def sees_heading(self) -> bool:
@@ -199,6 +233,7 @@ class ErsEstimator:
         self.n_training_examples_ = int(len(y))
         self.training_target_ = labels[0].scene.target.model_dump()
         self.training_base_z_ = float(labels[0].scene.base_z)
+        self.training_ranges_ = training_ranges([lab.scene for lab in labels])
         self.fit_seconds_ = time.perf_counter() - t0
         self._prepare()
         return self
@@ -280,7 +315,9 @@ class ErsEstimator:
         mean = np.where(raw < self.zero_below, 0.0, raw)
         t3 = time.perf_counter()
         warnings = []
-        if (
+        if "base_z" in self.feature_names:
+            warnings.extend(self._range_warnings(scene))
+        elif (
             scene.target.model_dump() != self.training_target_
             or scene.base_z != self.training_base_z_
         ):
@@ -378,6 +415,7 @@ class ErsEstimator:
             "n_training_examples": self.n_training_examples_,
             "training_target": self.training_target_,
             "training_base_z": self.training_base_z_,
+            "training_ranges": self.training_ranges_,
             "fit_seconds": self.fit_seconds_,
             "free_map": None,
         }
@@ -395,6 +433,12 @@ class ErsEstimator:
         est.n_training_examples_ = int(header["n_training_examples"])
         est.training_target_ = dict(header["training_target"])
         est.training_base_z_ = float(header["training_base_z"])
+        ranges = header.get("training_ranges")
+        est.training_ranges_ = (
+            {k: (float(v[0]), float(v[1])) for k, v in ranges.items()}
+            if isinstance(ranges, dict)
+            else _point_ranges(est.training_target_, est.training_base_z_)
+        )
         est.fit_seconds_ = float(header["fit_seconds"])
         est._set_forest(forest)
         return est
