@@ -134,7 +134,17 @@ def main() -> int:
     if args.bound_sample:
         bc = sum(r["bound_checked"] for r in reports)
         bf = sum(r["bound_found"] for r in reports)
+        bp = sum(r["bound_population"] for r in reports)
         summary += f"; bound: {bf} of {bc} sampled unreachable empty-scene pairs reached"
+        if bc:
+            # an empty-scene pair is reachable in a scene only if it is in the empty one:
+            # scaled to the population, the found share bounds the misses outside the bound
+            outside = bf / bc * bp
+            worst = (tot_miss + outside) / (tot_lab + tot_miss + outside)
+            summary += (
+                f" (of {bp}); miss rate including pairs outside the bound at most "
+                f"{100 * worst:.2f} %"
+            )
     elapsed = time.perf_counter() - t0
     cmd = "-m bench.quality.truth " + " ".join(sys.argv[1:])
     text = "\n".join(

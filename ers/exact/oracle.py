@@ -101,6 +101,7 @@ class AuditReport:
     outside_bound: int = 0  # counted paths of directions the bound (and label) lacks
     bound_checked: int = 0
     bound_found: int = 0
+    bound_population: int = 0  # pairs the bound sample was drawn from
     seconds: float = 0.0
 
     def to_json(self) -> dict[str, Any]:
@@ -341,7 +342,7 @@ def audit(
                     report.false_positives += 1
                     report.fp_pairs.append((iy, ix, k))
     if bound_sample:
-        report.bound_checked, report.bound_found = _audit_bound(
+        report.bound_checked, report.bound_found, report.bound_population = _audit_bound(
             scene, bound, oracle, bound_sample, rng
         )
     report.seconds = round(time.perf_counter() - t0, 2)
@@ -350,8 +351,9 @@ def audit(
 
 def _audit_bound(
     scene: Scene, bound: npt.NDArray[np.int64], oracle: Oracle, n: int, rng: np.random.Generator
-) -> tuple[int, int]:
-    """Sampled pairs the empty scene calls unreachable, searched in the empty scene."""
+) -> tuple[int, int, int]:
+    """Sampled pairs the empty scene calls unreachable, searched in the empty scene:
+    (checked, found, the population sampled: feasible cells within 1 m of the target)."""
     from ers.robot.world import get_world
 
     empty = empty_scene(scene)
@@ -368,7 +370,7 @@ def _audit_bound(
         if not (int(bound[iy, ix]) >> k & 1)
     ]
     if not cand:
-        return 0, 0
+        return 0, 0, 0
     chosen = [cand[i] for i in sorted(rng.choice(len(cand), size=min(n, len(cand)), replace=False))]
     world = get_world()
     world.set_scene(empty)
@@ -383,4 +385,4 @@ def _audit_bound(
         if oracle.reach(valid, start, goals[k], f"bound:{iy}:{ix}:{k}") is not None:
             found += 1
     world.set_scene(scene)
-    return len(chosen), found
+    return len(chosen), found, len(cand)

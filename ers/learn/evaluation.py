@@ -24,6 +24,7 @@ import numpy.typing as npt
 from ers.estimate.estimator import ErsEstimator, FreeMap
 from ers.estimate.placement import recommend
 from ers.exact import LabelResult
+from ers.scene import Scene, Target
 from ers.scene.masks import zero_cells
 
 FloatArray = npt.NDArray[np.float64]
@@ -43,6 +44,31 @@ PAPER_ARE = {
 PAPER_MEAN_ARE = 0.0458
 
 
+#: Bands of the mount height base_z (m) for the family's second table: (label, lo, hi],
+#: the first band closed below. The family draws -0.35, -0.20, -0.05 and +0.10, the
+#: paper 0 (ers.scene.generator).
+MOUNT_BANDS: tuple[tuple[str, float, float], ...] = (
+    ("-0.40 to -0.25", -0.40, -0.25),
+    ("-0.25 to -0.10", -0.25, -0.10),
+    ("-0.10 to +0.05", -0.10, 0.05),
+    ("+0.05 to +0.20", 0.05, 0.20),
+)
+#: Bands of the object's radius (m): the family draws 0.025, 0.04 and 0.06.
+OBJECT_BANDS: tuple[tuple[str, float, float], ...] = (
+    ("radius 0.02 to 0.03", 0.02, 0.03),
+    ("radius 0.03 to 0.05", 0.03, 0.05),
+    ("radius 0.05 to 0.085", 0.05, 0.085),
+)
+
+
+def band_of(value: float, bands: Sequence[tuple[str, float, float]]) -> str:
+    """The label of the band holding ``value``, or "other"."""
+    for i, (name, lo, hi) in enumerate(bands):
+        if (lo <= value if i == 0 else lo < value) and value <= hi:
+            return name
+    return "other"
+
+
 @dataclass
 class SceneScore:
     obstacles: int
@@ -52,6 +78,11 @@ class SceneScore:
     type3: int
     pose_ok: bool
     regret: float
+    base_z: float = 0.0
+    target_radius: float = 0.04
+    target_height: float = 0.12
+    #: the paper's fixed setting: the endless plane, no chair, the default object, base_z 0
+    paper: bool = True
 
 
 def score_scene(est: FloatArray, std: FloatArray, label: LabelResult) -> SceneScore:
@@ -70,6 +101,20 @@ def score_scene(est: FloatArray, std: FloatArray, label: LabelResult) -> SceneSc
         type3=int(((act == 0) & (est > 0)).sum()),
         pose_ok=pose_ok,
         regret=float(act.max() - got),
+        base_z=float(label.scene.base_z),
+        target_radius=float(label.scene.target.radius),
+        target_height=float(label.scene.target.height),
+        paper=is_paper_setting(label.scene),
+    )
+
+
+def is_paper_setting(scene: Scene) -> bool:
+    """Whether a scene is in the paper's fixed setting (DESIGN section 2)."""
+    return (
+        scene.endless_support()
+        and scene.wheelchair is None
+        and scene.target == Target()
+        and scene.base_z == 0.0
     )
 
 
@@ -86,7 +131,19 @@ def summarise(scores: Sequence[SceneScore]) -> dict[str, Any]:
     for s in scores:
         by.setdefault(s.obstacles, []).append(s.are)
     p_total = sum(s.p_cells for s in scores)
+    mount: dict[str, list[float]] = {}
+    size: dict[str, list[float]] = {}
+    for s in scores:
+        mount.setdefault(band_of(s.base_z, MOUNT_BANDS), []).append(s.are)
+        size.setdefault(band_of(s.target_radius, OBJECT_BANDS), []).append(s.are)
+    order_m = [b[0] for b in MOUNT_BANDS] + ["other"]
+    order_s = [b[0] for b in OBJECT_BANDS] + ["other"]
     return {
+        "are_by_mount_band": {k: float(statistics.fmean(mount[k])) for k in order_m if k in mount},
+        "scenes_by_mount_band": {k: len(mount[k]) for k in order_m if k in mount},
+        "are_by_object_band": {k: float(statistics.fmean(size[k])) for k in order_s if k in size},
+        "scenes_by_object_band": {k: len(size[k]) for k in order_s if k in size},
+        "paper_slice_scenes": sum(s.paper for s in scores),
         "scenes": len(scores),
         "mean_are": float(statistics.fmean(s.are for s in scores)) if scores else 0.0,
         "are_by_obstacles": {str(n): float(statistics.fmean(v)) for n, v in sorted(by.items())},
@@ -118,6 +175,9 @@ def evaluate(
             progress(i + 1, len(labels))
     result = summarise(ours)
     result["baseline"] = summarise(base) if base else None
+    paper = [s for s in ours if s.paper]
+    if paper and len(paper) < len(ours):  # a family: the paper's setting as a slice
+        result["paper_slice"] = summarise(paper)
     result["per_scene"] = [s.__dict__ for s in ours]
     return result
 
@@ -164,6 +224,23 @@ def markdown_table(metrics: dict[str, Any]) -> str:
     ]:
         b = base.get(key)
         lines.append(f"| {name} | {metrics[key]:.4f} | {'' if b is None else f'{b:.4f}'} |")
+    if (
+        len(metrics.get("are_by_mount_band", {})) > 1
+        or len(metrics.get("are_by_object_band", {})) > 1
+    ):
+        lines += ["", "| mount height base_z (m) | scenes | ARE |", "|---|---:|---:|"]
+        for k, v in metrics["are_by_mount_band"].items():
+            lines.append(f"| {k} | {metrics['scenes_by_mount_band'][k]} | {v:.4f} |")
+        lines += ["", "| object (m) | scenes | ARE |", "|---|---:|---:|"]
+        for k, v in metrics["are_by_object_band"].items():
+            lines.append(f"| {k} | {metrics['scenes_by_object_band'][k]} | {v:.4f} |")
+    sl = metrics.get("paper_slice")
+    if sl:
+        lines += [
+            "",
+            f"The paper's fixed setting ({sl['scenes']} scenes): ARE {sl['mean_are']:.4f}, "
+            f"Type 3 / P {sl['type3_rate']:.4f}, pose success {sl['pose_success']:.4f}.",
+        ]
     return "\n".join(lines) + "\n"
 
 
