@@ -11,6 +11,7 @@ from fastapi import Depends, Request, Security
 from fastapi.security import APIKeyHeader
 from pydantic import SecretStr
 
+from ers.scene import Scene
 from service.errors import Forbidden, Unauthorized, Unavailable, UnsupportedMediaType
 from service.negotiation import JSON
 from service.queue import JobQueue
@@ -103,3 +104,21 @@ async def require_label_token(
 JsonBody = Depends(require_json)
 Admin = Depends(require_admin)
 LabelToken = Depends(require_label_token)
+
+
+def require_home_clear(scene: Scene) -> None:
+    """422 naming the wheelchair's box when the arm at Home enters it (every motion starts
+    at Home, so every cell would be 0): ``ers.robot.home``, before any work is queued or
+    done."""
+    from fastapi.exceptions import RequestValidationError
+
+    from ers.robot.home import home_conflict
+
+    if scene.wheelchair is None:
+        return
+    found = home_conflict(scene.wheelchair)
+    if found is not None:
+        (group, i), msg = found
+        raise RequestValidationError(
+            [{"loc": ("body", "wheelchair", group, i), "msg": msg, "type": "home_in_collision"}]
+        )

@@ -244,3 +244,31 @@ def test_kitchen_labels_are_the_same_with_and_without_the_cover() -> None:
     assert on.stats.validity_checks == off.stats.validity_checks
     assert on.stats.cover_certified > 0.3 * on.stats.validity_checks
     assert off.stats.cover_certified == 0
+
+
+def test_a_profile_whose_box_the_arm_at_home_enters_is_refused_naming_it() -> None:
+    """The Home check (ers.robot.home) passes the default profile with the clearances of
+    docs/wheelchair.md section 7.3 (less the cover's ~1 cm), agrees with PyBullet on a box
+    it refuses, and the labeller refuses such a scene before planning."""
+    from ers.errors import SceneError
+    from ers.exact import ExactLabeller
+    from ers.robot.home import check_home, home_clearances, home_conflict
+    from ers.scene.wheelchair import Wheelchair
+
+    gaps = dict(home_clearances(Wheelchair()))
+    assert 0.0 < gaps["occupant:thighs_hands"] < 0.015  # docs: 0.015 by the exact primitives
+    assert home_conflict(Wheelchair()) is None and home_conflict(Wheelchair(side="left")) is None
+    bad = {"body": [{"name": "shelf", "center": [0.0, 0.05, 0.6], "size": [0.1, 0.1, 0.1]}]}
+    found = home_conflict(Wheelchair.model_validate(bad))
+    assert found is not None and found[0] == ("body", 0) and "shelf" in found[1]
+    scene = parse_scene(_scene(wheelchair=bad))
+    world = get_world()
+    world.set_scene(scene)
+    xy = (0.0, -0.7)
+    heading = math.atan2(0.7, 0.0)
+    world.set_base(xy[0], xy[1], scene.base_z, heading)
+    assert not world.is_valid_independent(start_configuration(xy, heading))
+    with pytest.raises(SceneError, match=r"wheelchair.body.0 \(shelf\).*Home"):
+        check_home(scene)
+    with ExactLabeller(processes=1) as lab, pytest.raises(SceneError, match="Home"):
+        lab.label_rows(scene, [0])

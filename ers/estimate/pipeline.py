@@ -23,6 +23,7 @@ from ers.estimate.verification import (
     apply_verification,
     candidates_needed,
 )
+from ers.robot.home import check_home
 from ers.scene import Scene
 
 
@@ -53,6 +54,7 @@ def estimate_flow(
     """
     if verify_top_k > 0 and verify is None:
         raise ValueError("verify_top_k > 0 needs a verify callable")
+    check_home(scene)
     doc = estimate_document(
         estimator,
         scene,

@@ -43,6 +43,7 @@ from ers.exact.label import (
     merge_partials,
 )
 from ers.exact.pool import CellPool, ProgressFn, TaskMode, default_processes
+from ers.robot.home import check_home
 from ers.scene import Grid, Scene, Target
 
 logger = logging.getLogger(__name__)
@@ -302,6 +303,7 @@ class ExactLabeller:
         rows = sorted(set(int(r) for r in rows))
         if any(not 0 <= r < grid.ny for r in rows):
             raise SceneError(f"rows must be within 0..{grid.ny - 1}, got {rows}")
+        check_home(scene)
         singles = heading_scenes(scene)
         if len(singles) > 1:
             return combine_headings([self.label_rows(one, rows) for one in singles])

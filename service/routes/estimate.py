@@ -15,7 +15,7 @@ from starlette.concurrency import run_in_threadpool
 
 from ers.estimate.pipeline import estimate_flow
 from ers.heatmap import render_png
-from service.deps import JsonBody, StateDep
+from service.deps import JsonBody, StateDep, require_home_clear
 from service.negotiation import JSON, PNG, VARY, wants_png
 from service.responses import COMMON_ERRORS, JSON_BODY_ERRORS, error_response
 from service.schemas import EstimateRequest, EstimateResponse
@@ -139,6 +139,7 @@ def encode_document(doc: dict[str, Any]) -> bytes:
 
 def _estimate(state: ServiceState, body: EstimateRequest, png: bool) -> Response:
     model = state.models.current()
+    require_home_clear(body)
     media = PNG if png else JSON
     key = state.responses.key(model.manifest.version, media, body.model_dump_json())
     cached = state.responses.get(key)

@@ -10,7 +10,7 @@ from fastapi.exceptions import RequestValidationError
 
 from ers.labeljobs import LabelState
 from ers.scene import Scene
-from service.deps import JobsDep, JsonBody, LabelToken, StateDep
+from service.deps import JobsDep, JsonBody, LabelToken, StateDep, require_home_clear
 from service.errors import NotFound
 from service.negotiation import etag_json
 from service.pagination import BadCursor
@@ -80,6 +80,7 @@ def create_label(
                 }
             ]
         )
+    require_home_clear(scene)
     label_id, replayed = jobs.submit_label(scene, idempotency_key)
     response.headers["Location"] = f"/v1/labels/{label_id}"
     if replayed:

@@ -76,6 +76,8 @@ def test_a_list_of_headings_names_the_first_that_fits(api: TestClient) -> None:
         ({"heading": ["INF"]}, "wheelchair.heading"),
         ({"occupant_margin_m": -0.05}, "wheelchair.occupant_margin_m"),
         ({"body": [{"center": [0.0, 0.0, 0.1], "size": [0.1, 0.1, 0.1]}]}, "wheelchair"),
+        # above the mount's column, where the upper arm is at Home
+        ({"body": [{"name": "x", "center": [0.0, 0.05, 0.6], "size": [0.1, 0.1, 0.1]}]}, "Home"),
     ],
 )
 def test_bad_wheelchair_input_is_a_422_naming_the_field(
