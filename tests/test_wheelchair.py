@@ -261,6 +261,11 @@ def test_a_profile_whose_box_the_arm_at_home_enters_is_refused_naming_it() -> No
     bad = {"body": [{"name": "shelf", "center": [0.0, 0.05, 0.6], "size": [0.1, 0.1, 0.1]}]}
     found = home_conflict(Wheelchair.model_validate(bad))
     assert found is not None and found[0] == ("body", 0) and "shelf" in found[1]
+    # unnamed boxes are told apart by their index, not their (empty) names
+    clear = {"center": [1.0, 1.0, 0.3], "size": [0.1, 0.1, 0.1]}
+    two = {"body": [clear, {"center": [0.0, 0.05, 0.6], "size": [0.1, 0.1, 0.1]}]}
+    found = home_conflict(Wheelchair.model_validate(two))
+    assert found is not None and found[0] == ("body", 1)
     scene = parse_scene(_scene(wheelchair=bad))
     world = get_world()
     world.set_scene(scene)

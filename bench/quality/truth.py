@@ -137,13 +137,25 @@ def main() -> int:
         bp = sum(r["bound_population"] for r in reports)
         summary += f"; bound: {bf} of {bc} sampled unreachable empty-scene pairs reached"
         if bc:
-            # an empty-scene pair is reachable in a scene only if it is in the empty one:
-            # scaled to the population, the found share bounds the misses outside the bound
-            outside = bf / bc * bp
-            worst = (tot_miss + outside) / (tot_lab + tot_miss + outside)
+            # a pair is reachable in a scene only if it is in the scene's empty scene: each
+            # scene's found share of its sample, scaled to its population, over-estimates
+            # the scene's misses outside the bound (estimated; the rule of three's 95 %
+            # bound, at least 3 found per sample, for the upper figure)
+            outside = sum(
+                r["bound_found"] / r["bound_checked"] * r["bound_population"]
+                for r in reports
+                if r["bound_checked"]
+            )
+            upper = sum(
+                max(r["bound_found"], 3) / r["bound_checked"] * r["bound_population"]
+                for r in reports
+                if r["bound_checked"]
+            )
+            est = (tot_miss + outside) / (tot_lab + tot_miss + outside)
+            hi = (tot_miss + upper) / (tot_lab + tot_miss + upper)
             summary += (
-                f" (of {bp}); miss rate including pairs outside the bound at most "
-                f"{100 * worst:.2f} %"
+                f" (of {bp}); miss rate including pairs outside the bound: estimated "
+                f"{100 * est:.2f} %, at most {100 * hi:.2f} % (95 %, rule of three)"
             )
     elapsed = time.perf_counter() - t0
     cmd = "-m bench.quality.truth " + " ".join(sys.argv[1:])

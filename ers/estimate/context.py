@@ -75,8 +75,9 @@ def context_features(
     scene: Scene, points: FloatArray, headings: FloatArray | None = None
 ) -> FloatArray:
     """``CONTEXT_FEATURES`` of the base ``points (n, 2)`` (m) of ``scene``, with the
-    chair's heading ``headings (n,)`` (rad) at each (default: the policy's first heading,
-    as the labeller's for a policy); ``(n, 7)`` float64."""
+    chair's heading ``headings (n,)`` (rad) at each (default: the policy's heading; for a
+    list of headings its first, so pass the heading meant:
+    :func:`ers.estimate.estimator.label_headings` for a label); ``(n, 7)`` float64."""
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     n = len(pts)
     out = np.empty((n, len(CONTEXT_FEATURES)), dtype=np.float64)

@@ -118,11 +118,17 @@ def estimate_document(
     if scene.wheelchair is not None:
         # the chair's heading at every cell, once; the candidates read theirs from it
         pts = (grid or scene.grid).points()
-        if est.heading is not None:  # the model chose each cell's best heading
+        if est.heading is not None:  # the model chose each active cell's best heading
             flat = [
                 round(float(v), 6) if not math.isnan(v) else math.nan
                 for v in est.heading.reshape(-1)
             ]
+            # cells the model did not estimate (0 by the map) keep the first that fits
+            gaps = [i for i, v in enumerate(flat) if math.isnan(v)]
+            if gaps:
+                fill = cell_headings(scene, pts.reshape(-1, 2)[gaps], fitting_only=True)
+                for i, v in zip(gaps, fill, strict=True):
+                    flat[i] = v
         else:
             flat = cell_headings(scene, pts.reshape(-1, 2), fitting_only=True)
         nx = pts.shape[1]

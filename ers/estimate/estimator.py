@@ -83,12 +83,41 @@ class Estimate:
     warnings: list[str] = field(default_factory=list)
 
 
-def training_ranges(scenes: Sequence[Scene]) -> dict[str, tuple[float, float]]:
-    """The range (m) of the mount height and the object's size over training scenes."""
+def label_headings(label: LabelResult) -> FloatArray | None:
+    """The chair's heading (rad) whose directions each cell's label counts, flat (n,):
+    for a list of headings the best one per cell (``headed["best_heading"]``), for a
+    policy its heading; None without a chair."""
+    chair = label.scene.wheelchair
+    if chair is None:
+        return None
+    pts = label.scene.grid.points().reshape(-1, 2)
+    heads = chair.policy_headings(pts)  # (H, n)
+    best = label.headed.get("best_heading")
+    if best is None or heads.shape[0] == 1:
+        return np.asarray(heads[0], dtype=np.float64)
+    pick = np.asarray(best, dtype=np.int64).reshape(-1)
+    return np.asarray(heads[pick, np.arange(len(pick))], dtype=np.float64)
+
+
+def training_ranges(labels: Sequence[LabelResult]) -> dict[str, tuple[float, float]]:
+    """The range over training labels of the mount height and the object's size (m), of
+    whether a chair and a slab table appeared (0 or 1) and of the chair's heading
+    relative to the target (rad; 0 to 0 without chairs)."""
+    scenes = [lab.scene for lab in labels]
+    rel: list[float] = [0.0]
+    for lab in labels:
+        heads = label_headings(lab)
+        if heads is not None:
+            pts = lab.scene.grid.points().reshape(-1, 2)
+            col = context_features(lab.scene, pts, heads)[:, CONTEXT_FEATURES.index("heading_rel")]
+            rel += [float(col.min()), float(col.max())]
     vals = {
         "base_z": [s.base_z for s in scenes],
         "target radius": [s.target.radius for s in scenes],
         "target height": [s.target.height for s in scenes],
+        "chair": [float(s.wheelchair is not None) for s in scenes],
+        "slab": [float(not s.endless_support()) for s in scenes],
+        "heading_rel": rel,
     }
     return {k: (float(min(v)), float(max(v))) for k, v in vals.items()}
 
@@ -96,7 +125,14 @@ def training_ranges(scenes: Sequence[Scene]) -> dict[str, tuple[float, float]]:
 def _point_ranges(target: dict[str, Any], base_z: float) -> dict[str, tuple[float, float]]:
     """The ranges of a model from before they were recorded: its one target and height."""
     r, h = float(target["radius"]), float(target["height"])
-    return {"base_z": (base_z, base_z), "target radius": (r, r), "target height": (h, h)}
+    return {
+        "base_z": (base_z, base_z),
+        "target radius": (r, r),
+        "target height": (h, h),
+        "chair": (0.0, 0.0),
+        "slab": (0.0, 0.0),
+        "heading_rel": (0.0, 0.0),
+    }
 
 
 class ErsEstimator:
@@ -138,13 +174,32 @@ class ErsEstimator:
             "target height": scene.target.height,
         }
         out = []
+        ranges = self.training_ranges_
         for name, value in now.items():
-            lo, hi = self.training_ranges_[name]
+            lo, hi = ranges[name]
             if not lo - 1e-9 <= value <= hi + 1e-9:
                 out.append(
                     f"{name} {value:g} m is outside the range the model was trained on "
                     f"({lo:g} to {hi:g} m), so the estimate is an extrapolation"
                 )
+        if scene.wheelchair is not None and ranges.get("chair", (0.0, 0.0))[1] < 1.0:
+            out.append(
+                "this model has not learned the wheelchair (it was trained without one): it "
+                "does not know the chair's body, the occupant or the heading, so the "
+                "estimate is an extrapolation"
+            )
+        if not scene.endless_support() and ranges.get("slab", (0.0, 0.0))[1] < 1.0:
+            out.append(
+                "this model has not learned a table with an edge: it was trained with the "
+                "endless support plane z = 0, so the estimate is an extrapolation"
+            )
+        if scene.wheelchair is not None and isinstance(scene.wheelchair.heading, list):
+            lo, hi = ranges.get("heading_rel", (0.0, 0.0))
+            out.append(
+                "with a list of headings the map is the best estimate over them; the model "
+                f"was trained on headings {lo:+.2f} to {hi:+.2f} rad from the direction of "
+                "the target, so headings outside that range are an extrapolation"
+            )
         return out
 
     def _free_map_bounds(self, scene: Scene) -> bool:
@@ -153,7 +208,7 @@ class ErsEstimator:
         that does, only in the map's own setting (the endless plane, no chair, the
         default target, base_z 0), since a lower mount or a taller object reaches other
         cells."""
-        if "base_z" not in self.feature_names:
+        if not self.sees_context():
             return True
         return (
             scene.endless_support()
@@ -161,6 +216,11 @@ class ErsEstimator:
             and scene.target == Target()
             and scene.base_z == 0.0
         )
+
+    def sees_context(self) -> bool:
+        """Whether the model's features include any context feature (the mount height,
+        the object, the table's edge, the chair)."""
+        return bool(set(CONTEXT_FEATURES) & set(self.feature_names))
 
     def sees_heading(self) -> bool:
         """Whether the model's features include the chair's heading."""
@@ -217,7 +277,12 @@ class ErsEstimator:
         for lab in labels:
             pts = lab.scene.grid.points().reshape(-1, 2)
             keep = ~zero_cells(lab.scene, pts)
-            xs.append(self._features(lab.scene, pts[keep], free_map))
+            heads = label_headings(lab)
+            xs.append(
+                self._features(
+                    lab.scene, pts[keep], free_map, None if heads is None else heads[keep]
+                )
+            )
             ys.append(np.asarray(lab.ers, dtype=np.float64).reshape(-1)[keep])
         x = np.concatenate(xs).astype(np.float32)
         y = np.concatenate(ys)
@@ -233,7 +298,7 @@ class ErsEstimator:
         self.n_training_examples_ = int(len(y))
         self.training_target_ = labels[0].scene.target.model_dump()
         self.training_base_z_ = float(labels[0].scene.base_z)
-        self.training_ranges_ = training_ranges([lab.scene for lab in labels])
+        self.training_ranges_ = training_ranges(labels)
         self.fit_seconds_ = time.perf_counter() - t0
         self._prepare()
         return self
@@ -315,7 +380,7 @@ class ErsEstimator:
         mean = np.where(raw < self.zero_below, 0.0, raw)
         t3 = time.perf_counter()
         warnings = []
-        if "base_z" in self.feature_names:
+        if self.sees_context():
             warnings.extend(self._range_warnings(scene))
         elif (
             scene.target.model_dump() != self.training_target_
@@ -328,13 +393,13 @@ class ErsEstimator:
             )
         if len(scene.obstacles) > 9:
             warnings.append("the model was trained on scenes with 1 to 9 obstacles")
-        if scene.wheelchair is not None and not self.sees_heading():
+        if scene.wheelchair is not None and not self.sees_context():
             warnings.append(
                 "this model has not learned the wheelchair: the estimate is 0 where the "
                 "chair's footprint fits at none of its headings, but elsewhere it does not "
                 "see the chair's body, the occupant or the heading"
             )
-        if not scene.endless_support() and "edge_d" not in self.feature_names:
+        if not scene.endless_support() and not self.sees_context():
             warnings.append(
                 "this model has not learned a table with an edge: it was trained with the "
                 "endless support plane z = 0"

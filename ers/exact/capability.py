@@ -413,9 +413,8 @@ def _goals_in_empty_world(
                 q2[sel], r2[sel], start, world.is_valid, config.max_repair_goals, have
             )
             repair[k, : len(kept)] = kept
-    if config.edge_samples > 0:
-        tried = [(q1, d1)] + ([(q2, d2)] if config.repair_rolls > 0 else [])
-        _edge_tier(pos, start, goals, repair, tried, world.is_valid, config)
+    if config.edge_samples > 0 and config.repair_rolls > 0:  # part of the repair tier
+        _edge_tier(pos, start, goals, repair, [(q1, d1), (q2, d2)], world.is_valid, config)
     return CellGoals(goals=goals, repair=repair)
 
 

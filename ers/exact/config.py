@@ -94,7 +94,8 @@ class PlannerConfig:
         (position error / ``pos_tol_m`` + axis error / ``rot_tol_rad``; a goal has at
         most 2). Such goals lie near the tolerance's edge, where the arm reaches the
         grasp only at the end of its reach or against a joint limit; the exact pose's IK
-        misses them. 0 samples turn the tier off.
+        misses them. 0 samples (or ``repair_rolls`` 0: the tier is part of the repair
+        tier) turn it off.
     scene_search:
         Rolls per window of the scene goal search (0 turns it off). For a (cell,
         direction) that neither goal tier reached, when the open hand at the grasp is

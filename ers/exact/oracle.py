@@ -46,6 +46,7 @@ from ers.exact.config import PlannerConfig
 from ers.exact.label import LabelResult
 from ers.exact.labeller import ExactLabeller
 from ers.exact.planning import CellPlanner, PlanStats, problem_seed, rrt_connect, segment_points
+from ers.robot import arm
 from ers.scene import Scene
 from ers.scene.directions import APPROACH_DIRECTIONS, N_DIRECTIONS
 from ers.scene.masks import base_infeasible, zero_cells
@@ -75,7 +76,8 @@ class OracleConfig:
     edge_tilt: float = 0.8
     #: IK also aimed at this many poses spread through the grasp tolerance
     #: (``capability.solve_tolerance_region``, its own sample stream), from the oracle's
-    #: 8 nearest misses of each direction and 4 random seeds (0: off)
+    #: 8 nearest misses of each direction (within 10 tolerances, ``tolerance_score``) and
+    #: HOME, VERTICAL and 2 random seeds; directions out of reach are skipped (0: off)
     edge_samples: int = 0
 
 
@@ -102,6 +104,9 @@ class AuditReport:
     bound_checked: int = 0
     bound_found: int = 0
     bound_population: int = 0  # pairs the bound sample was drawn from
+    #: every pair the oracle reached: (row, col, direction, how, the smallest distance
+    #: of a scene-valid goal's grasp point from the exact one in mm)
+    found_pairs: list[tuple[int, int, int, str, float]] = field(default_factory=list)
     seconds: float = 0.0
 
     def to_json(self) -> dict[str, Any]:
@@ -203,11 +208,11 @@ class Oracle:
         qs, oks, ds, rs = [q], [ok], [d], [r]
         for k in dirs:
             mine = q[d == k]
-            seeds = seed_set(4, c.seed + 2)
-            if len(mine):
-                score = tolerance_score(mine, pos[k], APPROACH_DIRECTIONS[k], self.lab_config)
-                order = np.argsort(score, kind="stable")[:8]
-                seeds = np.concatenate([mine[order[score[order] <= 10.0]], seeds])
+            if len(mine) == 0:
+                continue  # out of reach: solve_directions solved nothing
+            score = tolerance_score(mine, pos[k], APPROACH_DIRECTIONS[k], self.lab_config)
+            order = np.argsort(score, kind="stable")[:8]
+            seeds = np.concatenate([mine[order[score[order] <= 10.0]], seed_set(4, c.seed + 2)])
             qe, oke, idx = solve_tolerance_region(pos[k], k, seeds, self.lab_config, samples)
             qs.append(qe)
             oks.append(oke)
@@ -304,6 +309,10 @@ def audit(
                 report.found += 1
                 report.found_by[how] = report.found_by.get(how, 0) + 1
                 extra[iy, ix] |= 1 << k
+                base = np.array([xy[0], xy[1], scene.base_z])
+                grasp = grasp_positions(scene.target, labeller.config.standoff_m)[k] - base
+                err = np.linalg.norm(arm.fk(goals[k])[:, :3, 3] - grasp, axis=1)
+                report.found_pairs.append((iy, ix, k, how, round(1e3 * float(err.min()), 2)))
     scale = len(cand) / len(chosen) if chosen else 0.0
     report.est_missed = report.found * scale
     best = report.labelled_pairs + report.est_missed

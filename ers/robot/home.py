@@ -8,9 +8,10 @@ saying why, so such a profile is refused, naming the box.
 The arm is covered by spheres: links 2 to 5 by those of :func:`ers.robot.spheres.link_spheres`
 (which enclose the URDF collision cylinders, up to about 1 cm more), the hand by spheres of
 radius ``HAND_RADIUS_M`` along its axis over the hand body's 121 mm (JACO2_FACTS, hand
-body mesh: x +-0.046, y -0.051..0.054). Only a box that the cover enters is refused: the
-default profile's tightest pair, the occupant's hands on the thighs against the upper
-arm, keeps 0.015 m by the exact primitives and stays clear of the cover too.
+body mesh: x +-0.046, y -0.051..0.054), 5 of them, 30 mm apart. The fingers are not
+covered (PyBullet checks them in every label). Only a box that the cover enters is
+refused: the default profile's tightest pair, the occupant's hands on the thighs against
+the upper arm, keeps 0.015 m by the exact primitives and stays clear of the cover too.
 """
 
 from __future__ import annotations
@@ -28,9 +29,9 @@ from ers.scene.wheelchair import Wheelchair
 
 FloatArray = npt.NDArray[np.float64]
 
-#: m, radius of the spheres covering the hand body (its largest half-width, 0.054, and
-#: 1.5 mm more).
-HAND_RADIUS_M = 0.0555
+#: m, radius of the spheres covering the hand body: its cross-section's corner radius,
+#: hypot(0.046, 0.054) = 0.071, so that the spheres enclose the body's corners.
+HAND_RADIUS_M = 0.071
 #: m, the hand body's length along -z of link_6 (JACO2_FACTS, hand body mesh).
 HAND_LENGTH_M = 0.121
 
@@ -42,7 +43,7 @@ def home_spheres() -> tuple[FloatArray, FloatArray]:
     idx, local, radii = link_spheres()
     centres = np.einsum("sij,sj->si", frames[idx, :3, :3], local) + frames[idx, :3, 3]
     hand = frames[5]
-    along = np.linspace(0.0, -HAND_LENGTH_M, 4)
+    along = np.linspace(0.0, -HAND_LENGTH_M, 5)
     hand_c = hand[:3, 3][None, :] + along[:, None] * hand[:3, 2][None, :]
     return (
         np.concatenate([centres, hand_c]),
@@ -65,11 +66,12 @@ def home_clearances(chair: Wheelchair) -> list[tuple[str, float]]:
 def home_conflict(chair: Wheelchair) -> tuple[tuple[str, int], str] | None:
     """The first box the arm at Home enters, ``((group, index), message)``, or None when
     the arm at Home is clear of the chair."""
-    groups = {"body": chair.body, "occupant": chair.occupant}
-    for name, clearance in home_clearances(chair):
+    # collision_boxes lists the body's boxes, then the occupant's, each in its order
+    index = [("body", j) for j in range(len(chair.body))]
+    index += [("occupant", j) for j in range(len(chair.occupant))]
+    for (group, i), (name, clearance) in zip(index, home_clearances(chair), strict=True):
         if clearance < 0.0:
-            group, _, box = name.partition(":")
-            i = next(j for j, b in enumerate(groups[group]) if b.name == box)
+            box = name.partition(":")[2]
             margin = " with the occupant margin" if group == "occupant" else ""
             return (group, i), (
                 f"wheelchair.{group}.{i} ({box or 'unnamed'}): the arm at Home, where every "
