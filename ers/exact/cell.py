@@ -24,7 +24,9 @@ from ers.exact.capability import (
     seed_set,
     select_goals,
     solve_directions,
+    solve_tolerance_region,
     start_configuration,
+    tolerance_samples,
 )
 from ers.exact.config import DEFAULT_OPTIONS, LabelOptions, PlannerConfig
 from ers.exact.planning import CellPlanner, JointPath, PlanStats, problem_seed
@@ -47,6 +49,9 @@ SCENE_IK_ITERATIONS = 25
 #: its own (labeller 6; labellers 4 and 5 drew the repair goals' seeds, offset 7919, at
 #: other rolls), so the rescue tries IK branches the repair tier did not.
 RESCUE_SEED_OFFSET = 104_729
+#: Offset of tier 4's tolerance samples (the scene's edge search) from the configuration's
+#: seed: another stream than the goals' edge tier.
+SCENE_EDGE_SAMPLE_OFFSET = 32_452_843
 #: Iterations of the rescue search's IK (from random seeds).
 RESCUE_IK_ITERATIONS = 100
 
@@ -137,13 +142,23 @@ def plan_cell(
                     path = plan(ok3, problem_seed(config, tag, k, "scene"))
                     if path is not None:
                         planner.stats.scene_search_successes += 1
+        ok4 = np.zeros((0, 6))
+        if path is None and config.scene_edge_samples > 0 and table.n_obs and not strong:
+            pool = np.concatenate([goals.cached(k), goals.repairs(k)])
+            planner.stats.scene_edge_searches += 1
+            known = np.concatenate([ok1, ok2, ok3])
+            ok4 = _scene_edge_goals(planner, table, scene, xy, start, k, pool, known)
+            if len(ok4):
+                path = plan(ok4, problem_seed(config, tag, k, "edge"))
+                if path is not None:
+                    planner.stats.scene_edge_successes += 1
         if path is None and strong:
             every = np.concatenate([ok1, ok2]) if len(ok2) else ok1
             path = plan_strong(planner, start, every, tag, k, "bound", direct_first=False)
         if path is not None:
             found[k] = path
         else:
-            missed[k] = np.concatenate([ok1, ok2, ok3])
+            missed[k] = np.concatenate([ok1, ok2, ok3, ok4])
     if not found and missed and not strong and config.rescue_rolls > 0 and table.n_obs:
         found = _rescue_cell(planner, table, scene, xy, start, goals, missed, tag)
     return found
@@ -313,6 +328,58 @@ def _scene_search(
     return _scene_ik_goals(
         planner, table, scene, xy, start, k, rolls, seed_arr, pool, SCENE_IK_ITERATIONS
     )
+
+
+def _scene_edge_goals(
+    planner: CellPlanner,
+    table: HandTable,
+    scene: Scene,
+    xy: tuple[float, float],
+    start: FloatArray,
+    k: int,
+    pool: FloatArray,
+    known: FloatArray,
+) -> FloatArray:
+    """Tier 4: goals of direction ``k`` solved in the scene at the fixed poses spread
+    through the grasp tolerance (:func:`ers.exact.capability.solve_tolerance_region`),
+    from the ``scene_edge_seeds`` goals of ``pool`` nearest to the start; those whose hand
+    fits (the table) and that are valid here, distinct from ``known`` and each other."""
+    config = planner.config
+    if not len(pool):
+        return np.zeros((0, 6))
+    near = arm.wrap_to_nearest(pool, start)
+    order = np.argsort(np.linalg.norm(near - start, axis=1), kind="stable")
+    seeds = near[order[: config.scene_edge_seeds]]
+    base = np.array([xy[0], xy[1], scene.base_z])
+    pos = grasp_positions(scene.target, config.standoff_m)[k] - base
+    samples = tolerance_samples(config.scene_edge_samples, config.seed + SCENE_EDGE_SAMPLE_OFFSET)
+    q, ok, idx = solve_tolerance_region(
+        pos, k, seeds, config, samples, max_iter=SCENE_IK_ITERATIONS
+    )
+    cand, cand_idx = q[ok], idx[ok]
+    if not len(cand):
+        return np.zeros((0, 6))
+    blocked = table.blocked(k, goal_roll_bins(cand, k, pos))
+    planner.stats.goals_hand_rejected += int(blocked.sum())
+    cand, cand_idx = cand[~blocked], cand_idx[~blocked]
+    checked = [0]
+
+    def valid(c: FloatArray) -> bool:
+        checked[0] += 1
+        return planner.check(c)
+
+    kept = select_goals(
+        cand,
+        cand_idx,
+        start,
+        valid,
+        config.max_scene_goals,
+        arm.wrap_to_nearest(known, start) if len(known) else known,
+        distinct_rad=SCENE_DISTINCT_RAD,
+    )
+    planner.stats.goal_checks += checked[0]
+    planner.stats.scene_goals += len(kept)
+    return kept
 
 
 def _scene_ik_goals(

@@ -21,7 +21,7 @@ from ers.settings import core_settings
 
 #: Bumped whenever a change to the labeller can change a label; part of every cache key
 #: and of the provenance of every label (what each version changed: report/labeller-versions.md).
-LABELLER_VERSION = "6"
+LABELLER_VERSION = "7"
 #: Versions of what the capability cache (IK goals) and the empty-scene bound hold.
 GOALS_VERSION = "4"
 BOUND_VERSION = "4"
@@ -47,6 +47,8 @@ SCENE_FIELDS = (
     "scene_search",
     "scene_seeds",
     "max_scene_goals",
+    "scene_edge_samples",
+    "scene_edge_seeds",
     "rescue_rolls",
     "rescue_seeds",
 )
@@ -110,6 +112,13 @@ class PlannerConfig:
         Cached goals nearest in roll used as IK seeds per window roll.
     max_scene_goals:
         Scene-valid goals of the scene search kept per (cell, direction), nearest first.
+    scene_edge_samples, scene_edge_seeds:
+        Tier 4, in a scene with obstacles, for a direction that the tiers above left
+        without a path: goals solved in the scene at ``scene_edge_samples`` fixed poses
+        spread through the grasp tolerance (as the edge tier's, another sample stream),
+        from the ``scene_edge_seeds`` goals of the pair nearest to the start, where the
+        exact grasp's hand collides but a grasp up to 1 cm and 3 degrees off fits (0
+        samples: off). The oracle found every pair it reached beyond labeller 6 this way.
     rescue_rolls:
         Rolls (evenly spaced, offset from the cached and repair rolls; only those where the
         open hand fits are solved) of the rescue of a cell that every tier above left with
@@ -153,6 +162,8 @@ class PlannerConfig:
     scene_search: int = 2
     scene_seeds: int = 2
     max_scene_goals: int = 32
+    scene_edge_samples: int = 32
+    scene_edge_seeds: int = 3
     rescue_rolls: int = 24
     rescue_seeds: int = 24
     path_repairs: int = 3
@@ -185,6 +196,8 @@ class PlannerConfig:
             ("scene_search", 0 <= self.scene_search <= 64, "0..64"),
             ("scene_seeds", 1 <= self.scene_seeds <= 16, "1..16"),
             ("max_scene_goals", 1 <= self.max_scene_goals <= 256, "1..256"),
+            ("scene_edge_samples", 0 <= self.scene_edge_samples <= 1024, "0..1024"),
+            ("scene_edge_seeds", 1 <= self.scene_edge_seeds <= 64, "1..64"),
             ("rescue_rolls", 0 <= self.rescue_rolls <= 256, "0..256"),
             ("rescue_seeds", 1 <= self.rescue_seeds <= 64, "1..64"),
             ("path_repairs", 0 <= self.path_repairs <= 20, "0..20"),

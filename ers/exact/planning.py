@@ -49,6 +49,9 @@ class PlanStats:
     scene_searches: int = 0
     scene_search_successes: int = 0
     scene_goals: int = 0
+    #: directions searched again near the grasp tolerance's edge in the scene (tier 4)
+    scene_edge_searches: int = 0
+    scene_edge_successes: int = 0
     #: cells that every tier left at 0, searched again (see ``cell.plan_cell``)
     cell_rescues: int = 0
     cell_rescue_successes: int = 0
