@@ -4,6 +4,7 @@ metrics registry of one app."""
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 from collections.abc import AsyncIterator
@@ -58,9 +59,16 @@ def _operation_id(route: APIRoute) -> str:
     return route.name
 
 
+#: FastAPI's own 422 schema, which it declares on every route with a parameter unless the
+#: route declares a 422 itself; our routes declare 422 (as ErrorBody) where it can happen.
+_FASTAPI_422 = "#/components/schemas/HTTPValidationError"
+
+
 def _problem_openapi(app: FastAPI) -> dict[str, Any]:
     """FastAPI's document, with every 4xx/5xx response declared as
-    ``application/problem+json`` (what the error handlers send) instead of JSON."""
+    ``application/problem+json`` (what the error handlers send) instead of JSON, and
+    without the 422 FastAPI adds to routes whose parameters cannot fail validation (a
+    plain string in the path)."""
     if app.openapi_schema is None:
         from fastapi.openapi.utils import get_openapi
 
@@ -72,10 +80,18 @@ def _problem_openapi(app: FastAPI) -> dict[str, Any]:
         )
         for methods in doc.get("paths", {}).values():
             for op in methods.values():
-                for status_code, resp in op.get("responses", {}).items():
+                responses = op.get("responses", {})
+                auto = responses.get("422", {}).get("content", {}).get("application/json", {})
+                if auto.get("schema", {}).get("$ref") == _FASTAPI_422:
+                    del responses["422"]
+                for status_code, resp in responses.items():
                     content = resp.get("content", {})
                     if str(status_code)[0] in "45" and "application/json" in content:
                         content[PROBLEM_JSON] = content.pop("application/json")
+        schemas = doc.get("components", {}).get("schemas", {})
+        if _FASTAPI_422 not in json.dumps(doc.get("paths", {})):
+            schemas.pop("HTTPValidationError", None)
+            schemas.pop("ValidationError", None)
         app.openapi_schema = doc
     return app.openapi_schema
 

@@ -1,7 +1,9 @@
 """Pure ASGI middleware (cheaper per request than Starlette's BaseHTTPMiddleware).
 
-* :class:`BodyLimitMiddleware`: answers 413 when a request body is larger than the limit,
-  from ``Content-Length`` before reading, or while streaming a chunked body.
+* :class:`BodyLimitMiddleware`: answers 413 when the body of a POST, PUT or PATCH is
+  larger than the limit, from ``Content-Length`` before reading, or while streaming a
+  chunked body. No other route reads a body (a GET's or DELETE's is never read), so
+  only those can give 413, as the OpenAPI document says.
 * :class:`MetricsMiddleware`: records latency and count per route template and status.
 """
 
@@ -25,13 +27,17 @@ async def _send_413(send: Send, limit_bytes: int) -> None:
     await send_problem(send, 413, "payload_too_large", too_large_message(limit_bytes))
 
 
+#: The methods whose routes read a body.
+BODY_METHODS = frozenset({"POST", "PUT", "PATCH"})
+
+
 class BodyLimitMiddleware:
     def __init__(self, app: ASGIApp, *, max_body_bytes: int) -> None:
         self.app = app
         self.max_body_bytes = max_body_bytes
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] != "http":
+        if scope["type"] != "http" or scope.get("method") not in BODY_METHODS:
             await self.app(scope, receive, send)
             return
         limit = self.max_body_bytes

@@ -50,6 +50,8 @@ from service.metrics import ServiceMetrics
 from service.schemas import (
     ExactLabel,
     JobInfo,
+    JobKind,
+    JobState,
     LabelStatus,
     Progress,
     utc_time,
@@ -79,6 +81,29 @@ def _last_line(text: str | None) -> str | None:
         return None
     lines = [line for line in text.strip().splitlines() if line.strip()]
     return lines[-1] if lines else None
+
+
+#: RQ's job statuses in the API's words (JobState, the labels' words). RQ's ``canceled``
+#: and ``stopped`` (a running job stopped by a cancel) are both cancelled; every other
+#: status (created, queued, deferred, scheduled, ...) is a job still waiting: queued.
+_JOB_STATES = {
+    JobStatus.STARTED: JobState.STARTED,
+    JobStatus.FINISHED: JobState.FINISHED,
+    JobStatus.FAILED: JobState.FAILED,
+    JobStatus.STOPPED: JobState.CANCELLED,
+    JobStatus.CANCELED: JobState.CANCELLED,
+}
+#: What each job function does, so that its dotted path (a worker internal) stays here.
+_JOB_KINDS = {
+    RETRAIN_FUNC: JobKind.RETRAIN,
+    LABEL_CHUNK_FUNC: JobKind.LABEL_CHUNK,
+    LABEL_AGGREGATE_FUNC: JobKind.LABEL_MERGE,
+}
+
+
+def job_state(status: JobStatus | None) -> JobState:
+    """The API's state of an RQ job status: queued unless it started or ended."""
+    return JobState.QUEUED if status is None else _JOB_STATES.get(status, JobState.QUEUED)
 
 
 class JobQueue:
@@ -361,8 +386,8 @@ class JobQueue:
         progress = job.meta.get("progress")
         return JobInfo(
             id=job.id,
-            status=status.value,
-            function=job.func_name,
+            kind=_JOB_KINDS.get(job.func_name or ""),
+            status=job_state(status),
             enqueued_at=utc_time(job.enqueued_at),
             started_at=utc_time(job.started_at),
             ended_at=utc_time(job.ended_at),

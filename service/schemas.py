@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import math
 from datetime import UTC, datetime
+from enum import StrEnum
 from typing import Annotated
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
+from pydantic.config import JsonDict
 from pydantic_core import PydanticCustomError
 
 from ers.estimate.document import DEFAULT_TOP_K
@@ -183,10 +185,37 @@ class EstimateResponse(BaseModel):
 
 
 # --- labels -----------------------------------------------------------------------------
+
+LABEL_ID_EXAMPLE = "0123456789abcdef0123456789abcdef"
+#: Examples of the label answers (in the OpenAPI document; a test validates each).
+LABEL_EXAMPLES: dict[str, JsonDict] = {
+    "accepted": {"id": LABEL_ID_EXAMPLE, "status": "queued"},
+    "started": {
+        "id": LABEL_ID_EXAMPLE,
+        "status": "started",
+        "progress": {"cells_done": 96, "cells_total": 400, "fraction": 0.24},
+        "created": "2026-12-20T10:12:03Z",
+    },
+    "failed": {
+        "id": LABEL_ID_EXAMPLE,
+        "status": "failed",
+        "progress": {"cells_done": 380, "cells_total": 400, "fraction": 0.95},
+        "created": "2026-12-20T10:12:03Z",
+        "error": "chunk r004-005 failed after 3 retries: PlanningError: ...",
+    },
+    "list": {
+        "labels": [
+            {"id": LABEL_ID_EXAMPLE, "obstacle_count": 3, "created": "2026-12-20T10:12:03Z"}
+        ],
+        "next_cursor": None,
+    },
+}
 # LabelState (the wire state both the service and the workers use) is ers.labeljobs'.
 
 
 class LabelAccepted(BaseModel):
+    model_config = ConfigDict(json_schema_extra={"examples": [LABEL_EXAMPLES["accepted"]]})
+
     id: str
     status: LabelState
 
@@ -239,6 +268,10 @@ class ExactLabel(BaseModel):
 
 
 class LabelStatus(BaseModel):
+    model_config = ConfigDict(
+        json_schema_extra={"examples": [LABEL_EXAMPLES["started"], LABEL_EXAMPLES["failed"]]}
+    )
+
     id: str
     status: LabelState
     progress: Progress
@@ -256,6 +289,8 @@ class LabelSummary(BaseModel):
 
 
 class LabelList(BaseModel):
+    model_config = ConfigDict(json_schema_extra={"examples": [LABEL_EXAMPLES["list"]]})
+
     labels: list[LabelSummary] = Field(description="oldest first")
     next_cursor: str | None = Field(
         default=None, description="pass as `cursor` for the next page; null on the last page"
@@ -278,9 +313,46 @@ class RetrainRequest(BaseModel):
     ] = "if_not_worse"
 
 
+# A job's state on the wire, in the labels' words (``cancelled``, not RQ's ``canceled``
+# or ``stopped``); service.queue maps RQ's statuses to it. No docstring: it would become
+# the schema's description.
+class JobState(StrEnum):
+    QUEUED = "queued"
+    STARTED = "started"
+    FINISHED = "finished"
+    FAILED = "failed"
+    CANCELLED = "cancelled"
+
+
+# What a job does (instead of the function the workers run it with).
+class JobKind(StrEnum):
+    RETRAIN = "retrain"
+    LABEL_CHUNK = "label_chunk"
+    LABEL_MERGE = "label_merge"
+
+
+#: (FastAPI leaves out the nulls of examples: none here stands for a required field.)
+METRICS_EXAMPLE: JsonDict = {
+    "scenes": 40,
+    "mean_are": 0.061,
+    "are_by_obstacles": {"1": 0.042, "3": 0.07},
+    "scenes_by_obstacles": {"1": 20, "3": 20},
+    "type2_rate": 0.012,
+    "type3_rate": 0.021,
+    "pose_success": 0.975,
+    "mean_regret": 0.034,
+}
+JOB_ID_EXAMPLE = "retrain-5c0b8a4e9f2d4c71a3e6b0d9f1c2a7e4"
+MODEL_VERSION_EXAMPLE = "v0002-20261220T101500Z-3f9a1c2e"
+
+
 class JobAccepted(BaseModel):
+    model_config = ConfigDict(
+        json_schema_extra={"examples": [{"id": JOB_ID_EXAMPLE, "status": "queued"}]}
+    )
+
     id: str
-    status: str
+    status: JobState
 
 
 class EvaluationMetrics(BaseModel):
@@ -350,9 +422,36 @@ class LabelJobResult(BaseModel):
 
 
 class JobInfo(BaseModel):
+    model_config = ConfigDict(
+        json_schema_extra={
+            "examples": [
+                {
+                    "id": JOB_ID_EXAMPLE,
+                    "kind": "retrain",
+                    "status": "finished",
+                    "enqueued_at": "2026-12-20T10:12:03Z",
+                    "started_at": "2026-12-20T10:12:04Z",
+                    "ended_at": "2026-12-20T10:13:26Z",
+                    "progress": None,
+                    "result": {
+                        "version": MODEL_VERSION_EXAMPLE,
+                        "activated": True,
+                        "reason": "not worse than the active version on datasets/eval",
+                        "metrics": METRICS_EXAMPLE,
+                        "seconds": 81.4,
+                    },
+                    "error": None,
+                },
+            ]
+        }
+    )
+
     id: str
-    status: str = Field(description="queued, started, deferred, finished, failed, ...")
-    function: str | None
+    kind: JobKind | None = Field(default=None, description="what the job does")
+    status: JobState = Field(
+        description="queued (waiting, for a worker or for the jobs it depends on), "
+        "started, finished, failed or cancelled"
+    )
     enqueued_at: datetime | None = Field(description="UTC (RFC 3339)")
     started_at: datetime | None = Field(description="UTC (RFC 3339)")
     ended_at: datetime | None = Field(description="UTC (RFC 3339)")
@@ -363,7 +462,29 @@ class JobInfo(BaseModel):
     error: str | None = None
 
 
+MODEL_EXAMPLE: JsonDict = {
+    "version": MODEL_VERSION_EXAMPLE,
+    "arm": "jaco2",
+    "created": "2026-12-20T10:13:25Z",
+    "sha256": "9f2c" + "0" * 60,
+    "size_bytes": 1843212,
+    "active": True,
+    "fields": {
+        "training_scenes": 120,
+        "training_examples": 48000,
+        "training_datasets": {"datasets/train": "5d1e" + "0" * 60},
+        "evaluation_dataset": {"datasets/eval": "77ab" + "0" * 60},
+        "n_estimators": 200,
+        "feature_set_version": "5",
+        "labeller_versions": ["6"],
+        "metrics": METRICS_EXAMPLE,
+    },
+}
+
+
 class ModelInfo(BaseModel):
+    model_config = ConfigDict(json_schema_extra={"examples": [MODEL_EXAMPLE]})
+
     version: str
     arm: str
     created: datetime = Field(description="UTC (RFC 3339)")
@@ -374,6 +495,12 @@ class ModelInfo(BaseModel):
 
 
 class ModelList(BaseModel):
+    model_config = ConfigDict(
+        json_schema_extra={
+            "examples": [{"active": MODEL_VERSION_EXAMPLE, "models": [MODEL_EXAMPLE]}]
+        }
+    )
+
     active: str | None
     models: list[ModelInfo]
 
@@ -396,12 +523,60 @@ class ErrorBody(BaseModel):
     """Body of every error response, ``application/problem+json`` (RFC 9457; see
     :mod:`service.errors`)."""
 
+    model_config = ConfigDict(
+        json_schema_extra={
+            "examples": [
+                {
+                    "type": "urn:ers:problem:invalid_request",
+                    "title": "Unprocessable Content",
+                    "status": 422,
+                    "error": "invalid_request",
+                    "detail": "invalid request: obstacles.0.size.0: Input should be greater than 0",
+                    "errors": [
+                        {"field": "obstacles.0.size.0", "message": "Input should be greater than 0"}
+                    ],
+                },
+                {
+                    "type": "urn:ers:problem:not_found",
+                    "title": "Not Found",
+                    "status": 404,
+                    "error": "not_found",
+                    "detail": "no label '0123456789abcdef0123456789abcdef'",
+                },
+            ]
+        }
+    )
+
     type: str = Field(description="urn:ers:problem:<error>, a URI naming the problem type")
     title: str = Field(description="the HTTP status phrase")
     status: int = Field(description="the HTTP status code")
     error: str = Field(description="stable error code, e.g. invalid_request, not_found")
     detail: str = Field(description="what went wrong and what to do")
     errors: list[FieldError] | None = Field(default=None, description="422 only")
+
+
+class NotReady(ErrorBody):
+    """The 503 of ``/readyz``: a problem document (error ``not_ready``) that also names
+    every check and its state."""
+
+    model_config = ConfigDict(
+        json_schema_extra={
+            "examples": [
+                {
+                    "type": "urn:ers:problem:not_ready",
+                    "title": "Service Unavailable",
+                    "status": 503,
+                    "error": "not_ready",
+                    "detail": "not ready: model: no active model; retrain or activate one",
+                    "checks": {"model": "no active model; retrain or activate one", "redis": "ok"},
+                }
+            ]
+        }
+    )
+
+    checks: dict[str, str] = Field(
+        description="check -> 'ok ...' or why not (model, redis, verify)"
+    )
 
 
 class Health(BaseModel):

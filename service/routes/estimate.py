@@ -10,14 +10,21 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import orjson
-from fastapi import APIRouter, Body, Header, Response
+from fastapi import APIRouter, Body, Request, Response
 from starlette.concurrency import run_in_threadpool
 
 from ers.estimate.pipeline import estimate_flow
 from ers.heatmap import render_png
 from service.deps import JsonBody, StateDep, require_home_clear
 from service.negotiation import JSON, PNG, VARY, wants_png
-from service.responses import COMMON_ERRORS, JSON_BODY_ERRORS, error_response
+from service.responses import (
+    COMMON_ERRORS,
+    JSON_BODY_ERRORS,
+    NO_MODEL_ERRORS,
+    POST_ERRORS,
+    SCENE_ERRORS,
+    error_response,
+)
 from service.schemas import EstimateRequest, EstimateResponse
 from service.state import ServiceState
 
@@ -55,14 +62,21 @@ router = APIRouter(responses=COMMON_ERRORS)
                 "Vary": {"description": "Accept", "schema": {"type": "string"}},
             },
         },
-        406: error_response("the Accept header accepts neither application/json nor image/png"),
+        406: error_response(
+            "the Accept header accepts neither application/json nor image/png",
+            406,
+            "not_acceptable",
+            "this route answers application/json or image/png, not 'text/csv'",
+        ),
+        **POST_ERRORS,
         **JSON_BODY_ERRORS,
-        422: error_response("invalid scene; `errors` names each field"),
-        503: error_response("no active model"),
+        **SCENE_ERRORS,
+        **NO_MODEL_ERRORS,
     },
     summary="Estimated ERS grid, uncertainty and recommended base pose",
 )
 async def estimate(
+    request: Request,
     state: StateDep,
     body: Annotated[
         EstimateRequest,
@@ -79,9 +93,10 @@ async def estimate(
             }
         ),
     ],
-    accept: Annotated[str | None, Header()] = None,
 ) -> Response:
-    png = wants_png(accept)  # 406 before any work when neither format is acceptable
+    # Accept is read here, not declared as a header parameter: OpenAPI says a parameter
+    # named Accept is ignored (the response content types declare what it may ask for)
+    png = wants_png(request.headers.get("accept"))  # 406 before any work when neither fits
     return await _estimate_where_it_fits(state, body, png)
 
 
@@ -97,9 +112,10 @@ async def estimate(
             "description": "the heatmap of the estimate (ERS, candidates, recommended base, "
             "obstacles and table), whatever the Accept header says",
         },
+        **POST_ERRORS,
         **JSON_BODY_ERRORS,
-        422: error_response("invalid scene; `errors` names each field"),
-        503: error_response("no active model"),
+        **SCENE_ERRORS,
+        **NO_MODEL_ERRORS,
     },
     summary="The estimate as a PNG heatmap (for clients generated from this document)",
 )

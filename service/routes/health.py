@@ -3,10 +3,15 @@
 from __future__ import annotations
 
 from fastapi import APIRouter, Response, status
+from fastapi.responses import JSONResponse
 
 from service.deps import StateDep
-from service.responses import COMMON_ERRORS
-from service.schemas import Health
+from service.errors import PROBLEM_JSON, problem
+from service.responses import COMMON_ERRORS, RETRY_AFTER_HEADERS
+from service.schemas import Health, NotReady
+
+#: Seconds a client is told to wait before asking /readyz again.
+NOT_READY_RETRY_AFTER_S = 2
 
 router = APIRouter(responses=COMMON_ERRORS)
 
@@ -21,9 +26,30 @@ def healthz() -> Health:
     name="readyz",
     tags=["operations"],
     response_model=Health,
-    responses={503: {"model": Health, "description": "not ready, with the reason"}},
+    responses={
+        503: {
+            "model": NotReady,
+            "description": "not ready: a problem document whose `checks` say why",
+            "headers": RETRY_AFTER_HEADERS,
+            "content": {
+                "application/json": {
+                    "example": {
+                        **problem(
+                            503,
+                            "not_ready",
+                            "not ready: redis: unreachable: ConnectionError: Connection refused",
+                        ),
+                        "checks": {
+                            "model": "ok (v0002-20261220T101500Z-3f9a1c2e)",
+                            "redis": "unreachable: ConnectionError: Connection refused",
+                        },
+                    }
+                }
+            },
+        }
+    },
 )
-def readyz(state: StateDep, response: Response) -> Health:
+def readyz(state: StateDep) -> Response:
     from redis.exceptions import RedisError
 
     checks: dict[str, str] = {}
@@ -46,10 +72,18 @@ def readyz(state: StateDep, response: Response) -> Health:
     verify = state.verifier.readiness()
     if verify is not None:
         checks["verify"] = verify
-    ready = all(v.startswith("ok") for v in checks.values())
-    if not ready:
-        response.status_code = status.HTTP_503_SERVICE_UNAVAILABLE
-    return Health(status="ready" if ready else "not ready", checks=checks)
+    failing = {k: v for k, v in checks.items() if not v.startswith("ok")}
+    if not failing:
+        return JSONResponse(Health(status="ready", checks=checks).model_dump())
+    # an error like every other: application/problem+json, with the checks beside it
+    detail = "not ready: " + "; ".join(f"{k}: {v}" for k, v in failing.items())
+    body = NotReady.model_validate({**problem(503, "not_ready", detail), "checks": checks})
+    return JSONResponse(
+        body.model_dump(exclude_none=True),
+        status_code=status.HTTP_503_SERVICE_UNAVAILABLE,
+        media_type=PROBLEM_JSON,
+        headers={"Retry-After": str(NOT_READY_RETRY_AFTER_S)},
+    )
 
 
 @router.get(

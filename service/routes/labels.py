@@ -21,8 +21,12 @@ from service.responses import (
     LABEL_TOKEN_ERRORS,
     LOCATION_HEADER,
     NOT_MODIFIED,
+    POST_ERRORS,
     QUEUE_ERRORS,
+    SCENE_ERRORS,
     error_response,
+    invalid,
+    not_found,
 )
 from service.schemas import LabelAccepted, LabelList, LabelStatus, LabelSummary, utc_time
 
@@ -41,11 +45,22 @@ router = APIRouter(responses=COMMON_ERRORS)
     dependencies=[LabelToken, JsonBody],
     response_model=LabelAccepted,
     responses={
+        **POST_ERRORS,
         **JSON_BODY_ERRORS,
+        **SCENE_ERRORS,
         **QUEUE_ERRORS,
         202: {"headers": {"Location": LOCATION_HEADER}},
         **LABEL_TOKEN_ERRORS,
-        429: error_response("more than ERS_MAX_QUEUED_CELLS cells would wait; see Retry-After"),
+        429: error_response(
+            "more than ERS_MAX_QUEUED_CELLS cells would wait (Retry-After: 30), or more "
+            "than ERS_MAX_REQUESTS_PER_CLIENT requests in flight from this client "
+            "(Retry-After: 1); nothing was queued and the Idempotency-Key is not used up",
+            429,
+            "too_many_requests",
+            "200400 cells would wait for the labelling workers, more than "
+            "ERS_MAX_QUEUED_CELLS (200000); retry later",
+            retry_after=True,
+        ),
     },
     summary="Queue a scene for exact labelling on the workers",
     # the label token is needed only when the service sets one: no credential also works
@@ -102,8 +117,13 @@ def create_label(
     responses={
         **QUEUE_ERRORS,
         **LABEL_TOKEN_ERRORS,
-        404: error_response("unknown label id"),
-        409: error_response("the label already finished or failed"),
+        **not_found("unknown label id", "no label '0123456789abcdef0123456789abcdef'"),
+        409: error_response(
+            "the label already finished or failed",
+            409,
+            "conflict",
+            "label 0123456789abcdef0123456789abcdef already finished; nothing to cancel",
+        ),
     },
     summary="Cancel a queued or started label (its chunks leave the queue, a running "
     "one is stopped); cancelling twice is a no-op",
@@ -118,6 +138,11 @@ def cancel_label(jobs: JobsDep, label_id: str) -> LabelStatus:
     name="list_labels",
     tags=["labels"],
     response_model=LabelList,
+    responses=invalid(
+        "`limit` out of range, or a `cursor` that this service did not make",
+        "cursor",
+        "the cursor was altered or made by another service",
+    ),
     summary="Labelled scenes in the dataset store, oldest first, a page at a time",
 )
 def list_labels(
@@ -156,7 +181,7 @@ def list_labels(
     responses={
         200: {"headers": ETAG_HEADERS},
         **NOT_MODIFIED,
-        404: error_response("unknown label id"),
+        **not_found("unknown label id", "no label '0123456789abcdef0123456789abcdef'"),
         **QUEUE_ERRORS,
     },
     summary="Status, progress and (when finished) the exact label; a finished label never "

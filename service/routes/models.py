@@ -20,13 +20,17 @@ from service.responses import (
     ETAG_HEADERS,
     LOCATION_HEADER,
     NOT_MODIFIED,
+    POST_ERRORS,
     QUEUE_ERRORS,
     error_response,
+    invalid,
+    not_found,
 )
 from service.schemas import (
     Health,
     JobAccepted,
     JobInfo,
+    JobState,
     ModelFields,
     ModelInfo,
     ModelList,
@@ -49,7 +53,17 @@ router = APIRouter(responses=COMMON_ERRORS)
     status_code=status.HTTP_202_ACCEPTED,
     dependencies=[Admin],
     response_model=JobAccepted,
-    responses={202: {"headers": {"Location": LOCATION_HEADER}}, **ADMIN_ERRORS, **QUEUE_ERRORS},
+    responses={
+        202: {"headers": {"Location": LOCATION_HEADER}},
+        **POST_ERRORS,
+        **invalid(
+            "a body that is not a RetrainRequest",
+            "activation",
+            "String should match pattern '^(if_not_worse|always|never)$'",
+        ),
+        **ADMIN_ERRORS,
+        **QUEUE_ERRORS,
+    },
     summary="Queue retraining on the datasets plus the labels store",
 )
 def retrain(
@@ -62,7 +76,7 @@ def retrain(
     activation = body.activation
     job_id = jobs.submit_retrain(activation)
     response.headers["Location"] = f"/v1/jobs/{job_id}"
-    return JobAccepted(id=job_id, status="queued")
+    return JobAccepted(id=job_id, status=JobState.QUEUED)
 
 
 @router.get(
@@ -70,7 +84,7 @@ def retrain(
     name="get_job",
     tags=["jobs"],
     response_model=JobInfo,
-    responses={404: error_response("unknown job id"), **QUEUE_ERRORS},
+    responses={**not_found("unknown job id", "no job 'retrain-1'"), **QUEUE_ERRORS},
     summary="Status and result of a queued job",
 )
 def get_job(jobs: JobsDep, job_id: str) -> JobInfo:
@@ -120,7 +134,7 @@ def list_models(state: StateDep) -> ModelList:
     responses={
         200: {"headers": ETAG_HEADERS},
         **NOT_MODIFIED,
-        404: error_response("no active model"),
+        **not_found("no active model", "no active model; retrain or activate one"),
     },
 )
 def get_active_model(request: Request, state: StateDep) -> Response:
@@ -138,7 +152,7 @@ def get_active_model(request: Request, state: StateDep) -> Response:
     responses={
         200: {"headers": ETAG_HEADERS},
         **NOT_MODIFIED,
-        404: error_response("unknown version (or not a version id)"),
+        **not_found("unknown version (or not a version id)", "no such model version (v0009)"),
     },
     summary="One model version's manifest (immutable but for `active`); with an ETag",
 )
@@ -154,9 +168,16 @@ def get_model(request: Request, state: StateDep, version: str) -> Response:
     dependencies=[Admin],
     response_model=ModelInfo,
     responses={
+        **POST_ERRORS,
         **ADMIN_ERRORS,
-        404: error_response("unknown version (or not a version id)"),
-        409: error_response("refused: the artifact fails its digest check or is not an ERS model"),
+        **not_found("unknown version (or not a version id)", "no such model version (v0009)"),
+        409: error_response(
+            "refused: the artifact fails its digest check or is not an ERS model",
+            409,
+            "conflict",
+            "version v0003-20261220T101500Z-3f9a1c2e refused: its artifact does not match "
+            "its manifest's sha256; ACTIVE unchanged",
+        ),
     },
     summary="Make a version active (activating an older one is a rollback)",
 )
@@ -173,7 +194,16 @@ def activate_model(state: StateDep, version: str) -> ModelInfo:
     tags=["admin"],
     dependencies=[Admin],
     response_model=ModelInfo,
-    responses={**ADMIN_ERRORS, 409: error_response("no earlier version to roll back to")},
+    responses={
+        **POST_ERRORS,
+        **ADMIN_ERRORS,
+        409: error_response(
+            "no earlier version to roll back to",
+            409,
+            "store_conflict",
+            "no earlier version to roll back to",
+        ),
+    },
     summary="Re-activate the version that was active before the current one",
 )
 def rollback_model(state: StateDep) -> ModelInfo:

@@ -370,7 +370,110 @@ def test_admin_token_is_never_logged(data_dir: Path, datasets_dir: Path, caplog)
     assert "test-admin-token" not in caplog.text
 
 
+def test_readyz_503_is_the_problem_document_it_declares(tmp_path: Path, datasets_dir: Path):
+    from service.schemas import NotReady
+
+    api = client(tmp_path / "empty-data", datasets_dir)
+    r = api.get("/readyz")
+    assert r.status_code == 503
+    assert r.headers["content-type"] == "application/problem+json"
+    assert r.headers["retry-after"] == "2"
+    doc = NotReady.model_validate(r.json())
+    assert doc.error == "not_ready" and doc.status == 503
+    assert "no active model" in doc.checks["model"] and "model: no active model" in doc.detail
+    declared = api.get("/openapi.json").json()["paths"]["/readyz"]["get"]["responses"]["503"]
+    schema = declared["content"]["application/problem+json"]["schema"]
+    assert schema == {"$ref": "#/components/schemas/NotReady"}
+
+
+def test_a_body_on_a_get_is_never_read_nor_413(data_dir: Path, datasets_dir: Path):
+    api = client(data_dir, datasets_dir, max_body_bytes=4096)
+    r = api.request("GET", "/healthz", content=b"x" * 10000)
+    assert r.status_code == 200, r.text
+    r = api.post("/v1/admin/models/rollback", content=b"x" * 10000)
+    assert r.status_code == 413  # a POST's body is limited even where none is read
+
+
+def test_job_states_are_the_labels_words_for_every_rq_status():
+    from rq.job import JobStatus
+
+    from ers.labeljobs import LabelState
+    from service.queue import job_state
+    from service.schemas import JobState
+
+    assert {s.value for s in JobState} == {s.value for s in LabelState}
+    got = {status.value: job_state(status).value for status in JobStatus}
+    assert got["stopped"] == got["canceled"] == "cancelled"
+    assert got["deferred"] == got["scheduled"] == got["created"] == "queued"
+    assert got["started"] == "started" and got["finished"] == "finished"
+    assert got["failed"] == "failed"
+    assert set(got.values()) <= {s.value for s in JobState}
+
+
 # --- OpenAPI ----------------------------------------------------------------------------
+def _operations() -> list[tuple[str, str, dict[str, Any]]]:
+    from service.openapi import openapi_document
+
+    return [
+        (method, path, op)
+        for path, methods in openapi_document()["paths"].items()
+        for method, op in methods.items()
+    ]
+
+
+def test_openapi_declares_only_the_errors_that_can_happen():
+    for method, path, op in _operations():
+        where = f"{method.upper()} {path}"
+        responses = op["responses"]
+        params = op.get("parameters", [])
+        assert "429" in responses and "500" in responses, where  # the per-client limit
+        assert all(p["name"].lower() != "accept" for p in params), where
+        has_body = "requestBody" in op
+        assert ("413" in responses) == (method == "post"), where
+        if not has_body:
+            assert "415" not in responses, where
+        can_422 = has_body or any(p["in"] != "path" for p in params)
+        assert ("422" in responses) == can_422, where
+        for status, resp in responses.items():
+            if status[0] in "45":
+                assert list(resp["content"]) == ["application/problem+json"], (where, status)
+    doc_schemas = _schemas()
+    assert "HTTPValidationError" not in doc_schemas
+
+
+def _schemas() -> dict[str, Any]:
+    from service.openapi import openapi_document
+
+    schemas: dict[str, Any] = openapi_document()["components"]["schemas"]
+    return schemas
+
+
+def test_every_example_in_the_document_is_valid():
+    import service.schemas as sch
+
+    schemas = _schemas()
+    with_examples = {name for name, s in schemas.items() if s.get("examples")}
+    wanted = {"ErrorBody", "NotReady", "LabelAccepted", "LabelStatus", "LabelList"}
+    wanted |= {"JobAccepted", "JobInfo", "ModelInfo", "ModelList"}
+    assert wanted <= with_examples
+    checked = 0
+    for name in with_examples:
+        for example in schemas[name]["examples"]:
+            getattr(sch, name).model_validate(example)
+            checked += 1
+    for method, path, op in _operations():
+        for status, resp in op["responses"].items():
+            if status[0] not in "45":
+                continue
+            media = resp["content"]["application/problem+json"]
+            assert "example" in media, (method, path, status)
+            model = sch.NotReady if (path, status) == ("/readyz", "503") else sch.ErrorBody
+            example = model.model_validate(media["example"])
+            assert example.status == int(status), (method, path, status)
+            checked += 1
+    assert checked > 60
+
+
 def test_openapi_matches_the_committed_document():
     from service.openapi import openapi_text
 

@@ -116,8 +116,10 @@ def test_a_generated_client_drives_the_whole_api(generated: Any, served: str) ->
         client=client, body=models.EstimateRequest.from_dict(ESTIMATE_SCENE)
     )
     assert png.payload.read(8) == b"\x89PNG\r\n\x1a\n"
+    # Accept is no declared parameter (OpenAPI ignores one): a header of the client
     bad = estimate.sync_detailed(
-        client=client, body=models.EstimateRequest.from_dict(ESTIMATE_SCENE), accept="text/csv"
+        client=client.with_headers({"Accept": "text/csv"}),
+        body=models.EstimateRequest.from_dict(ESTIMATE_SCENE),
     )
     assert bad.status_code == 406 and isinstance(bad.parsed, models.ErrorBody)
     assert bad.headers["vary"] == "Accept"
@@ -158,7 +160,8 @@ def test_a_generated_client_drives_the_whole_api(generated: Any, served: str) ->
     job_b = retrain.sync(client=admin, body=models.RetrainRequest(activation="never"))
     for job_id in (job_a.id, job_b.id):
         job = _wait_job(client, job_id)
-        assert job.status == "finished", job.error
+        assert job.status == models.JobState.FINISHED, job.error
+        assert job.kind == models.JobKind.RETRAIN and not hasattr(job, "function")
         assert isinstance(job.result, models.RetrainResult)
         assert isinstance(job.result.metrics, models.ModelMetrics)
     after = list_models.sync(client=client)
