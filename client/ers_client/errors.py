@@ -23,7 +23,8 @@ class ErsApiError(ErsClientError):
     ``status`` is the HTTP status, ``error`` the API's stable code (``invalid_request``,
     ``not_found``, ...), ``detail`` what went wrong and what to do, ``errors`` the
     offending fields of a 422 (``[{"field": "obstacles.0.size", "message": ...}]``),
-    ``retry_after`` the seconds the service asked to wait (429, 503), if it said.
+    ``retry_after`` the seconds the service asked to wait (429, 503), if it said, and
+    ``problem`` the whole problem document (e.g. ``checks`` of a ``/readyz`` 503).
     """
 
     status: int = 0
@@ -35,8 +36,10 @@ class ErsApiError(ErsClientError):
         detail: str,
         errors: list[dict[str, Any]] | None = None,
         retry_after: float | None = None,
+        problem: dict[str, Any] | None = None,
     ) -> None:
         self.status = status
+        self.problem = problem or {}
         self.error = error
         self.detail = detail
         self.errors = errors or []
@@ -50,11 +53,12 @@ class InvalidRequest(ErsApiError):
 
 
 class Unauthorized(ErsApiError):
-    """401: an admin route was called without the X-Admin-Token header."""
+    """401: an admin route without the admin token, or a label without the label token
+    the service asks for (``ErsClient(admin_token=..., label_token=...)``)."""
 
 
 class Forbidden(ErsApiError):
-    """403: the admin token is wrong, or admin routes are disabled on this service."""
+    """403: a wrong admin or label token, or admin routes disabled on this service."""
 
 
 class NotFound(ErsApiError):
@@ -70,7 +74,8 @@ class RateLimited(ErsApiError):
 
 
 class Unavailable(ErsApiError):
-    """503: no active model, or the job queue is down; retry after ``retry_after``."""
+    """503: no active model, not ready, verification unavailable, or the job queue is
+    down; retry after ``retry_after``."""
 
 
 class ServerError(ErsApiError):
@@ -108,4 +113,5 @@ def error_for(status: int, body: Any, retry_after: str | None) -> ErsApiError:
         str(doc.get("detail", f"HTTP {status}")),
         errors if isinstance(errors, list) else None,
         after,
+        doc,
     )

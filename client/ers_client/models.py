@@ -122,9 +122,11 @@ class LabelSummary(_Model):
 
 
 class Job(_Model):
+    """A retrain or labelling job; ``status`` in the labels' words."""
+
     id: str
-    status: str
-    function: str | None = None
+    status: str  # queued, started, finished, failed, cancelled
+    kind: str | None = None  # retrain, label_chunk, label_merge
     enqueued_at: str | None = None
     started_at: str | None = None
     ended_at: str | None = None
@@ -134,7 +136,7 @@ class Job(_Model):
 
     @property
     def done(self) -> bool:
-        return self.status in ("finished", "failed", "stopped", "canceled")
+        return self.status in ("finished", "failed", "cancelled")
 
 
 class ModelInfo(_Model):
