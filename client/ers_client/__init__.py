@@ -2,8 +2,10 @@
 
 Only httpx and pydantic are needed (numpy optionally, for ``Estimate.to_numpy``); it never
 imports the service, PyBullet, OMPL or scikit-learn. Connection errors, 429 and 503 are
-retried with exponential backoff (honouring ``Retry-After``, capped in total time); every
-HTTP error becomes one exception class carrying the API's problem details.
+retried with jittered exponential backoff (honouring ``Retry-After``, 2 s in all by
+default); a request gets 0.5 s by default (a 10 Hz control loop's budget; ``verify``
+estimates 35 s), and a timeout raises ErsTimeout at once; every HTTP error becomes one
+exception class carrying the API's problem details. See ``client/README.md``.
 """
 
 from ers_client._core import RetryPolicy
