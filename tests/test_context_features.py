@@ -18,7 +18,9 @@ COL = {name: i for i, name in enumerate(CONTEXT_FEATURES)}
 def _slab_scene(**extra: object) -> Scene:
     # a 2 x 1 m table whose near edge (y = -0.2) runs along x, 0.2 m from the target
     table = Table(center=(0.0, 0.3), size=(2.0, 1.0), thickness_m=0.04, height_m=0.72)
-    return Scene.model_validate({"table": table.model_dump(mode="json"), "base_z": -0.2, **extra})
+    return Scene.model_validate(
+        {"table": table.model_dump(mode="json"), "base_z": -0.2, **extra}
+    )
 
 
 def test_the_paper_setting_has_support_everywhere_and_no_chair() -> None:

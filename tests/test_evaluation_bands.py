@@ -35,7 +35,9 @@ def test_bands_hold_the_family_values_once_each() -> None:
     assert band_of(0.0, MOUNT_BANDS) == band_of(-0.05, MOUNT_BANDS) == "-0.10 to +0.05"
     assert band_of(0.10, MOUNT_BANDS) == "+0.05 to +0.20"
     assert band_of(0.5, MOUNT_BANDS) == "other"
-    assert [band_of(r, OBJECT_BANDS) for r in (0.025, 0.04, 0.06)] == [b[0] for b in OBJECT_BANDS]
+    assert [band_of(r, OBJECT_BANDS) for r in (0.025, 0.04, 0.06)] == [
+        b[0] for b in OBJECT_BANDS
+    ]
 
 
 def test_summary_tables_by_band_and_the_paper_slice() -> None:
