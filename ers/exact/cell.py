@@ -52,6 +52,9 @@ RESCUE_SEED_OFFSET = 104_729
 #: Offset of tier 4's tolerance samples (the scene's edge search) from the configuration's
 #: seed: another stream than the goals' edge tier.
 SCENE_EDGE_SAMPLE_OFFSET = 32_452_843
+#: The rescue's edge search, for a direction whose fresh IK found no valid goal: this many
+#: times tier 4's tolerance samples, from another fixed set.
+RESCUE_EDGE_FACTOR = 4
 #: Iterations of the rescue search's IK (from random seeds).
 RESCUE_IK_ITERATIONS = 100
 
@@ -147,7 +150,9 @@ def plan_cell(
             pool = np.concatenate([goals.cached(k), goals.repairs(k)])
             planner.stats.scene_edge_searches += 1
             known = np.concatenate([ok1, ok2, ok3])
-            ok4 = _scene_edge_goals(planner, table, scene, xy, start, k, pool, known)
+            ok4 = _scene_edge_goals(
+                planner, table, scene, xy, start, k, pool, known, config.scene_edge_samples
+            )
             if len(ok4):
                 path = plan(ok4, problem_seed(config, tag, k, "edge"))
                 if path is not None:
@@ -186,6 +191,11 @@ def _rescue_cell(
         if fresh:
             pool = np.concatenate([goals.cached(k), goals.repairs(k)])
             have = _rescue_goals(planner, table, scene, xy, start, k, pool)
+            if not len(have):  # near the tolerance's edge, 4 x tier 4's poses
+                samples = RESCUE_EDGE_FACTOR * planner.config.scene_edge_samples
+                have = _scene_edge_goals(
+                    planner, table, scene, xy, start, k, pool, pool, samples, stream=1
+                )
         path = plan_strong(planner, start, have, tag, k, "rescue", direct_first=fresh)
         if path is not None:
             planner.stats.cell_rescue_successes += 1
@@ -339,20 +349,23 @@ def _scene_edge_goals(
     k: int,
     pool: FloatArray,
     known: FloatArray,
+    n_samples: int,
+    stream: int = 0,
 ) -> FloatArray:
-    """Tier 4: goals of direction ``k`` solved in the scene at the fixed poses spread
-    through the grasp tolerance (:func:`ers.exact.capability.solve_tolerance_region`),
-    from the ``scene_edge_seeds`` goals of ``pool`` nearest to the start; those whose hand
-    fits (the table) and that are valid here, distinct from ``known`` and each other."""
+    """Tier 4: goals of direction ``k`` solved in the scene at ``n_samples`` fixed poses
+    spread through the grasp tolerance (:func:`ers.exact.capability.solve_tolerance_region`;
+    ``stream`` picks another fixed set), from the ``scene_edge_seeds`` goals of ``pool``
+    nearest to the start; those whose hand fits (the table) and that are valid here,
+    distinct from ``known`` and each other."""
     config = planner.config
-    if not len(pool):
+    if not len(pool) or n_samples <= 0:
         return np.zeros((0, 6))
     near = arm.wrap_to_nearest(pool, start)
     order = np.argsort(np.linalg.norm(near - start, axis=1), kind="stable")
     seeds = near[order[: config.scene_edge_seeds]]
     base = np.array([xy[0], xy[1], scene.base_z])
     pos = grasp_positions(scene.target, config.standoff_m)[k] - base
-    samples = tolerance_samples(config.scene_edge_samples, config.seed + SCENE_EDGE_SAMPLE_OFFSET)
+    samples = tolerance_samples(n_samples, config.seed + SCENE_EDGE_SAMPLE_OFFSET + stream)
     q, ok, idx = solve_tolerance_region(
         pos, k, seeds, config, samples, max_iter=SCENE_IK_ITERATIONS
     )

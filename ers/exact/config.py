@@ -21,7 +21,7 @@ from ers.settings import core_settings
 
 #: Bumped whenever a change to the labeller can change a label; part of every cache key
 #: and of the provenance of every label (what each version changed: report/labeller-versions.md).
-LABELLER_VERSION = "7"
+LABELLER_VERSION = "8"
 #: Versions of what the capability cache (IK goals) and the empty-scene bound hold.
 GOALS_VERSION = "4"
 BOUND_VERSION = "4"
@@ -119,6 +119,8 @@ class PlannerConfig:
         from the ``scene_edge_seeds`` goals of the pair nearest to the start, where the
         exact grasp's hand collides but a grasp up to 1 cm and 3 degrees off fits (0
         samples: off). The oracle found every pair it reached beyond labeller 6 this way.
+        The rescue of a cell left at 0 tries 4 x as many poses (another fixed set) for a
+        direction whose fresh IK found no valid goal.
     rescue_rolls:
         Rolls (evenly spaced, offset from the cached and repair rolls; only those where the
         open hand fits are solved) of the rescue of a cell that every tier above left with
@@ -162,8 +164,8 @@ class PlannerConfig:
     scene_search: int = 2
     scene_seeds: int = 2
     max_scene_goals: int = 32
-    scene_edge_samples: int = 32
-    scene_edge_seeds: int = 3
+    scene_edge_samples: int = 48
+    scene_edge_seeds: int = 4
     rescue_rolls: int = 24
     rescue_seeds: int = 24
     path_repairs: int = 3
