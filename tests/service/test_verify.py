@@ -85,9 +85,12 @@ def test_verify_limits_are_checked(api: TestClient) -> None:
 
 
 def test_advice_ranks_first_the_obstacle_that_blocks_the_target(api: TestClient) -> None:
-    wall = {"center": [0.0, -0.32, 0.15], "size": [0.9, 0.3, 0.3], "yaw": 0.0}
+    # the wall covers every base cell in front of the target and the table the ones
+    # behind it: with the wall no cell is left, without it the best is near the target
+    # (a decision that does not hang on how well the tiny test model estimates)
+    wall = {"center": [0.0, -0.52, 0.15], "size": [1.98, 0.94, 0.3], "yaw": 0.0}
     far = {"center": [0.85, 0.85, 0.05], "size": [0.1, 0.1, 0.1], "yaw": 0.0}
-    body = {"obstacles": [far, wall], "table": {"center": [0.0, 0.6], "size": [2.0, 0.8]}}
+    body = {"obstacles": [far, wall], "table": {"center": [0.0, 0.5], "size": [2.0, 0.8]}}
     r = api.post("/v1/estimate", json={**body, "advice": True})
     assert r.status_code == 200, r.text
     advice = r.json()["advice"]
