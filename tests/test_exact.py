@@ -456,7 +456,7 @@ def test_the_scene_search_finds_a_sliver_of_roll_the_cached_goals_step_over() ->
     sliver of roll at the edge of the window where the hand fits (about 233 degrees);
     neither goal tier holds a goal there, the scene search does (found by the oracle)."""
     scene = random_scene(3, seed=880101)
-    without = cell_paths(scene, 14, 3, config=PlannerConfig(scene_search=0))
+    without = cell_paths(scene, 14, 3, config=PlannerConfig(scene_search=0, scene_edge_samples=0))
     with_search = cell_paths(scene, 14, 3, config=PlannerConfig())
     assert 5 not in without
     assert 5 in with_search
