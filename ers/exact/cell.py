@@ -371,30 +371,7 @@ def _scene_edge_goals(
     q, ok, idx = solve_tolerance_region(
         pos, k, seeds, config, samples, max_iter=SCENE_IK_ITERATIONS
     )
-    cand, cand_idx = q[ok], idx[ok]
-    if not len(cand):
-        return np.zeros((0, 6))
-    blocked = table.blocked(k, goal_roll_bins(cand, k, pos))
-    planner.stats.goals_hand_rejected += int(blocked.sum())
-    cand, cand_idx = cand[~blocked], cand_idx[~blocked]
-    checked = [0]
-
-    def valid(c: FloatArray) -> bool:
-        checked[0] += 1
-        return planner.check(c)
-
-    kept = select_goals(
-        cand,
-        cand_idx,
-        start,
-        valid,
-        config.max_scene_goals,
-        arm.wrap_to_nearest(known, start) if len(known) else known,
-        distinct_rad=SCENE_DISTINCT_RAD,
-    )
-    planner.stats.goal_checks += checked[0]
-    planner.stats.scene_goals += len(kept)
-    return kept
+    return _keep_scene_goals(planner, table, k, pos, q[ok], idx[ok], start, known)
 
 
 def _scene_ik_goals(
@@ -418,10 +395,26 @@ def _scene_ik_goals(
     only = np.zeros(N_DIRECTIONS, dtype=bool)
     only[k] = True
     q, ok, _, roll_idx = solve_directions(pos, rolls, seeds, config, only=only, max_iter=max_iter)
-    cand, cand_roll = q[ok], roll_idx[ok]
+    return _keep_scene_goals(planner, table, k, pos[k], q[ok], roll_idx[ok], start, pool)
+
+
+def _keep_scene_goals(
+    planner: CellPlanner,
+    table: HandTable,
+    k: int,
+    position: FloatArray,
+    cand: FloatArray,
+    cand_roll: IntArray,
+    start: FloatArray,
+    known: FloatArray,
+) -> FloatArray:
+    """Of IK solutions ``cand`` of direction ``k`` (grasp at ``position``, base frame; roll
+    bins ``cand_roll`` for the selection), those whose hand fits (the table) and that are
+    valid in the scene, distinct from each other and from ``known`` (at most
+    ``max_scene_goals``, nearest to the start first); counted in the planner's stats."""
     if not len(cand):
         return np.zeros((0, 6))
-    blocked = table.blocked(k, goal_roll_bins(cand, k, pos[k]))
+    blocked = table.blocked(k, goal_roll_bins(cand, k, position))
     planner.stats.goals_hand_rejected += int(blocked.sum())
     cand, cand_roll = cand[~blocked], cand_roll[~blocked]
     checked = [0]
@@ -435,8 +428,8 @@ def _scene_ik_goals(
         cand_roll,
         start,
         valid,
-        config.max_scene_goals,
-        arm.wrap_to_nearest(pool, start) if len(pool) else pool,
+        planner.config.max_scene_goals,
+        arm.wrap_to_nearest(known, start) if len(known) else known,
         distinct_rad=SCENE_DISTINCT_RAD,
     )
     planner.stats.goal_checks += checked[0]
