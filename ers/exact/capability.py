@@ -32,6 +32,7 @@ import zipfile
 from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -242,13 +243,24 @@ def solve_near_edge(
     return np.concatenate(qs), np.concatenate(oks), np.concatenate(ds), np.concatenate(rs)
 
 
+@lru_cache(maxsize=16)
 def tolerance_samples(
     n: int, rng_seed: int
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
     """``n`` fixed samples of the grasp tolerance region, the same for every cell: unit
     position offsets (n, 3) with radii (n,) uniform in the ball of radius 0.95, unit tilt
     vectors (n, 3) with angles (n,) uniform in the disc of radius 0.95 (fractions of the
-    position and rotation tolerances), and rolls (n,) (rad)."""
+    position and rotation tolerances), and rolls (n,) (rad). Drawn once per process (tier
+    4 asks for them for every pair it searches) and read-only."""
+    out = _draw_tolerance_samples(n, rng_seed)
+    for a in out:
+        a.flags.writeable = False
+    return out
+
+
+def _draw_tolerance_samples(
+    n: int, rng_seed: int
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
     rng = np.random.default_rng(rng_seed)
     off = rng.normal(size=(n, 3))
     off /= np.linalg.norm(off, axis=1)[:, None]
